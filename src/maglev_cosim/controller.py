@@ -1,0 +1,124 @@
+"""Controller: decoupled PID position control (paper section II.C); plain model, stdlib only.
+
+Per sample k (period Ts, see sampling.py for when inputs are read and outputs shown):
+
+1. modes from the four gaps by eq. 10:
+   ``z = (g1+g2+g3+g4)/4``, ``alpha = (g1-g2+g3-g4)/(4b)``, ``beta = (-g1-g2+g3+g4)/(4a)``;
+2. the gap command through a critically damped prefilter ``w^2/(s + w)^2``,
+   discretised exactly for a command held over the sample, started at the
+   measured gap at the first sample;
+3. one PID per mode on the error ``e = measured - reference`` (positive when the
+   gap is too large, which calls for more current): P and I on e, D on the
+   measurement through a first-order filter Tf discretised exactly
+   (``D(z) = Kd/Tf (z - 1)/(z - exp(-Ts/Tf))``), the integrator by backward
+   Euler (``Ki Ts z/(z - 1)``) with conditional integration as anti-windup
+   (no integration while the output is limited and the error drives it further);
+4. the mode currents back to the coils by eq. 11:
+   ``i_ref[n] = I_bias + i_z + sgn(y_n) i_alpha + sgn(x_n) i_beta``, each limited
+   to [0, I_max].
+"""
+
+from __future__ import annotations
+
+import math
+
+from .interface import CONTROLLER
+from .sampling import SampledBlock, clamp
+
+# sgn(y_n), sgn(x_n) of the magnets (-a, +b), (-a, -b), (+a, +b), (+a, -b)
+SY = (1.0, -1.0, 1.0, -1.0)
+SX = (-1.0, -1.0, 1.0, 1.0)
+MODES = ("z", "alpha", "beta")
+
+
+def gaps_to_modes(g: list[float], a: float, b: float) -> tuple[float, float, float]:
+    """Paper eq. 10."""
+    return ((g[0] + g[1] + g[2] + g[3]) / 4.0,
+            (g[0] - g[1] + g[2] - g[3]) / (4.0 * b),
+            (-g[0] - g[1] + g[2] + g[3]) / (4.0 * a))
+
+
+def modes_to_gaps(z: float, alpha: float, beta: float, a: float, b: float) -> list[float]:
+    """Paper eq. 11 (the plant's kinematics): gap[n] = z + y_n alpha + x_n beta."""
+    return [z + SY[n] * b * alpha + SX[n] * a * beta for n in range(4)]
+
+
+def allocate(i_bias: float, i_z: float, i_alpha: float, i_beta: float) -> list[float]:
+    """Mode currents to the four coil references (eq. 11 columns), without limits."""
+    return [i_bias + i_z + SY[n] * i_alpha + SX[n] * i_beta for n in range(4)]
+
+
+def currents_to_modes(i: list[float]) -> tuple[float, float, float, float]:
+    """Inverse of `allocate` on its range, plus the unused 'warp' pattern (bias, z, alpha,
+    beta are not separable: returns (mean, roll, pitch, warp) with mean = I_bias + i_z)."""
+    mean = (i[0] + i[1] + i[2] + i[3]) / 4.0
+    roll = (i[0] - i[1] + i[2] - i[3]) / 4.0
+    pitch = (-i[0] - i[1] + i[2] + i[3]) / 4.0
+    warp = (i[0] - i[1] - i[2] + i[3]) / 4.0
+    return mean, roll, pitch, warp
+
+
+class Controller(SampledBlock):
+    """Inputs u: gap[1..4], z_cmd, alpha_cmd, beta_cmd.  Outputs: i_ref[1..4], z_ref,
+    z_est, alpha_est, beta_est, i_z, i_alpha, i_beta."""
+
+    interface = CONTROLLER
+
+    def configure(self) -> None:
+        p = self.p
+        ts, w = p["Ts"], p["w_ref"]
+        e = math.exp(-w * ts)
+        # exact transition matrix of x1' = x2, x2' = w^2 (r - x1) - 2 w x2
+        self._phi = ((e * (1.0 + w * ts), e * ts), (-e * w * w * ts, e * (1.0 - w * ts)))
+        self._loops = []
+        for m in MODES:
+            tf = p[f"Tf_{m}"]
+            self._loops.append((p[f"Kp_{m}"], p[f"Ki_{m}"] * ts, p[f"Kd_{m}"] / tf,
+                                math.exp(-ts / tf), p[f"i_{m}_max"]))
+
+    def reset_state(self) -> None:
+        self._started = False
+        self._pre = [0.0, 0.0]  # prefilter state (z_ref, z_ref')
+        self._xi = [0.0, 0.0, 0.0]  # integrators [A]
+        self._xf = [0.0, 0.0, 0.0]  # derivative filter states (filtered measurement)
+
+    def initial_outputs(self) -> list[float]:
+        z, al, be = gaps_to_modes(self.u[0:4], self.p["a"], self.p["b"])
+        return [0.0] * 4 + [z, z, al, be, 0.0, 0.0, 0.0]
+
+    def dynamic_state(self) -> tuple:
+        return (self._started, tuple(self._pre), tuple(self._xi), tuple(self._xf))
+
+    def set_dynamic_state(self, state: tuple) -> None:
+        self._started = state[0]
+        self._pre, self._xi, self._xf = list(state[1]), list(state[2]), list(state[3])
+
+    def compute(self) -> list[float]:
+        u, p = self.u, self.p
+        meas = gaps_to_modes(u[0:4], p["a"], p["b"])
+        if not self._started:
+            self._pre = [meas[0], 0.0]
+            self._xf = list(meas)
+            self._started = True
+        # prefilter: output at this sample, then advance with the held command
+        z_ref = self._pre[0]
+        (f11, f12), (f21, f22) = self._phi
+        d1, d2 = self._pre[0] - u[4], self._pre[1]
+        self._pre = [u[4] + f11 * d1 + f12 * d2, f21 * d1 + f22 * d2]
+        refs = (z_ref, u[5], u[6])
+        out = []
+        for j in range(3):
+            kp, ki_ts, kd_tf, a_f, lim = self._loops[j]
+            y = meas[j]
+            e = y - refs[j]
+            d = kd_tf * (y - self._xf[j])
+            self._xf[j] = a_f * self._xf[j] + (1.0 - a_f) * y
+            xi = self._xi[j] + ki_ts * e
+            v = kp * e + xi + d
+            if (v > lim and e > 0.0) or (v < -lim and e < 0.0):
+                xi = self._xi[j]  # anti-windup: hold the integrator
+                v = kp * e + xi + d
+            self._xi[j] = xi
+            out.append(clamp(v, -lim, lim))
+        i_ref = [clamp(x, 0.0, p["I_max"]) for x in allocate(p["I_bias"], *out)]
+        return i_ref + [z_ref, meas[0], meas[1], meas[2]] + out

@@ -1,0 +1,404 @@
+"""Plant: the EMS vehicle as a plain model (standard library only; bundled into the FMU).
+
+Physics (ems-vehicle.md):
+
+* rigid body in heave z (gap at the centre, positive downward), roll alpha and pitch
+  beta, small angles; generalised coordinates q = (z, alpha, beta);
+* magnet n at (x_n + dx_n, y_n + dy_n) with nominal (x_n, y_n) = (-a, +b), (-a, -b),
+  (+a, +b), (+a, -b); its gap ``g_n = z + y_n alpha + x_n beta + rail_n``;
+* force ``F_n = k_n i_n^2 / g_n^2`` (attractive), ``k_n = k (1 + dk_n)``,
+  ``k = mu0 N^2 A / 4``;
+* coil flux linkage ``lambda_n = L_n(g_n) i_n`` with ``L_n = L_leak + 2 k_n / g_n``,
+  ``d lambda_n / dt = v_n - R i_n``; two-quadrant chopper: i_n >= 0;
+* a vertical force f at (x, y), positive downward, has the generalised force
+  f (1, y, x); gravity acts at the centre of gravity (x_cg, y_cg), which also
+  couples the mass matrix ``[[M, M y_cg, M x_cg], [M y_cg, J_alpha, 0],
+  [M x_cg, 0, J_beta]]`` (J about the axes through the centre, products of
+  inertia neglected);
+* rigid, one-sided, perfectly inelastic stops at the four nominal magnet points:
+  the landing skids hold each point's gap at most ``gap_land``, the catcher at
+  least ``gap_min``.  Contact forces come from a small linear complementarity
+  problem (LCP) solved by enumeration, impacts from the same LCP on velocities,
+  and impact instants are located inside the step by bisection, so there is no
+  penetration and no bouncing.  Resting on three or four skids the position is
+  exact: z = gap_land, alpha = beta = 0.  The rail irregularity changes the
+  magnetic gaps only, not the stops.
+
+Integration: classical RK4 with a fixed internal step h = dt / ceil(dt / h_max)
+inside each communication step dt.  Bound on h_max: with the inputs held, the
+fastest modes of this plant are the mechanical ones, at most the current-held
+open-loop poles (62.6 / 89.5 / 88.6 rad/s at 5 mm, and slower at larger gaps),
+and the electrical R / L(gap) <= R / L(gap_land) = 21.5 1/s.  With
+rho = 100 1/s and h_max = 1e-4 s, rho h = 0.01: RK4 is far inside its stability
+limit (rho h < 2.78) and its local error is about (rho h)^5 / 120 < 1e-12
+relative, so the integration error is negligible against the communication
+step's zero-order hold, whatever step size the master uses.
+"""
+
+from __future__ import annotations
+
+import math
+from itertools import combinations
+
+from . import params as _params
+from .interface import PLANT, check_parameters
+
+_TOL_POS = 1e-12  # m: a stop point this close to its stop is on it
+_TOL_VEL = 1e-9  # m/s: ... and not moving away faster than this is in contact
+_TOL_LCP = 1e-9  # relative tolerance of the complementarity conditions
+
+
+class ModelError(RuntimeError):
+    """A run-time failure of a block: names the block, the variable and the value."""
+
+
+def _solve(a: list[list[float]], b: list[float]) -> list[float] | None:
+    """Solve a small dense system by Gaussian elimination; None if singular."""
+    n = len(b)
+    m = [row[:] + [b[k]] for k, row in enumerate(a)]
+    scale = max((abs(x) for row in a for x in row), default=0.0) or 1.0
+    for c in range(n):
+        piv = max(range(c, n), key=lambda r: abs(m[r][c]))
+        if abs(m[piv][c]) <= 1e-12 * scale:
+            return None
+        m[c], m[piv] = m[piv], m[c]
+        for r in range(c + 1, n):
+            f = m[r][c] / m[c][c]
+            if f:
+                for k in range(c, n + 1):
+                    m[r][k] -= f * m[c][k]
+    x = [0.0] * n
+    for r in range(n - 1, -1, -1):
+        x[r] = (m[r][n] - sum(m[r][k] * x[k] for k in range(r + 1, n))) / m[r][r]
+    return x
+
+
+class Plant:
+    """The vehicle.  Set inputs in `u` (declared order), call `step(dt)`, read `outputs()`."""
+
+    interface = PLANT
+
+    def __init__(self, parameters: dict[str, float] | None = None) -> None:
+        p = check_parameters(PLANT, dict(parameters or {}))
+        if not p["gap_min"] < p["gap_land"]:
+            raise _params.ParameterError(
+                "Plant", "gap_min", p["gap_min"],
+                f"must be below gap_land = {p['gap_land']!r} m")
+        self.p = p
+        self._inputs = [v.name for v in PLANT.inputs]
+        self.u = [v.start for v in PLANT.inputs]
+        a, b = p["a"], p["b"]
+        xs, ys = (-a, -a, a, a), (b, -b, b, -b)
+        k = _params.force_constant(p)
+        self._k = [k * (1.0 + p[f"dk[{n}]"]) for n in range(1, 5)]
+        # magnet (gap sensor) positions, with placement errors
+        self._xm = [xs[n] + p[f"dx[{n + 1}]"] for n in range(4)]
+        self._ym = [ys[n] + p[f"dy[{n + 1}]"] for n in range(4)]
+        # stop points at the nominal magnet positions: rows of the gap map G q
+        self._gs = [(1.0, ys[n], xs[n]) for n in range(4)]
+        m, xc, yc = p["M"], p["x_cg"], p["y_cg"]
+        mass = [[m, m * yc, m * xc], [m * yc, p["J_alpha"], 0.0], [m * xc, 0.0, p["J_beta"]]]
+        minv = [_solve(mass, [1.0 if r == c else 0.0 for r in range(3)]) for c in range(3)]
+        if any(col is None for col in minv):
+            raise _params.ParameterError("Plant", "x_cg", xc,
+                                         "makes the mass matrix singular (check y_cg too)")
+        self._minv = [[minv[c][r] for c in range(3)] for r in range(3)]  # type: ignore[index]
+        self._qg = (m * p["g"], m * p["g"] * yc, m * p["g"] * xc)
+        # Minv G^T for each stop point, and G Minv G^T (the contact compliance)
+        self._mg = [self._mv(gs) for gs in self._gs]
+        self._w = [[sum(self._gs[r][c] * self._mg[s][c] for c in range(3)) for s in range(4)]
+                   for r in range(4)]
+        self._lim = {1: p["gap_land"], -1: p["gap_min"]}
+        self._solves: dict[tuple, list[list[float]] | None] = {}
+        self.reset()
+
+    # ------------------------------------------------------------------ state
+    def reset(self) -> None:
+        """Back to the initial state given by z0, alpha0, beta0 (coils without current)."""
+        p = self.p
+        self.q = [p["z0"], p["alpha0"], p["beta0"]]
+        for n, gs in enumerate(self._gs):
+            gap = gs[0] * self.q[0] + gs[1] * self.q[1] + gs[2] * self.q[2]
+            if not p["gap_min"] - _TOL_POS <= gap <= p["gap_land"] + _TOL_POS:
+                raise _params.ParameterError(
+                    "Plant", "z0", p["z0"],
+                    f"with alpha0 = {p['alpha0']!r}, beta0 = {p['beta0']!r} puts stop point "
+                    f"{n + 1} at gap {gap!r} m, outside [gap_min, gap_land]")
+        self.qd = [0.0, 0.0, 0.0]
+        self.lam = [0.0] * 4
+        self.time = 0.0
+        self.active: tuple[tuple[int, int], ...] = ()
+        self._project()
+        self._update_contacts()
+
+    def get_state(self) -> tuple:
+        return (tuple(self.q), tuple(self.qd), tuple(self.lam), self.time, self.active)
+
+    def set_state(self, state: tuple) -> None:
+        q, qd, lam, self.time, active = state
+        self.q, self.qd, self.lam = list(q), list(qd), list(lam)
+        self.active = tuple(tuple(x) for x in active)
+
+    # ----------------------------------------------------------------- helpers
+    def _mv(self, v: tuple[float, float, float] | list[float]) -> list[float]:
+        mi = self._minv
+        return [mi[r][0] * v[0] + mi[r][1] * v[1] + mi[r][2] * v[2] for r in range(3)]
+
+    def _phi(self, q: list[float], n: int, s: int) -> float:
+        """Signed stop distance of point n against side s (skid +1, catcher -1); > 0 penetrates."""
+        gs = self._gs[n]
+        return s * (gs[0] * q[0] + gs[1] * q[1] + gs[2] * q[2] - self._lim[s])
+
+    def _phid(self, qd: list[float], n: int, s: int) -> float:
+        gs = self._gs[n]
+        return s * (gs[0] * qd[0] + gs[1] * qd[1] + gs[2] * qd[2])
+
+    def _compliance_inv(self, active: tuple) -> list[list[float]] | None:
+        inv = self._solves.get(active, False)
+        if inv is False:
+            a = [[sn * sm * self._w[n][m] for (m, sm) in active] for (n, sn) in active]
+            cols = [_solve(a, [1.0 if r == c else 0.0 for r in range(len(a))])
+                    for c in range(len(a))]
+            inv = None if any(c is None for c in cols) else \
+                [[cols[c][r] for c in range(len(a))] for r in range(len(a))]  # type: ignore
+            self._solves[active] = inv
+        return inv  # type: ignore[return-value]
+
+    def _lcp(self, cand: tuple, b: dict) -> tuple[tuple, list[float]]:
+        """Contact set and multipliers: w_j = b_j - sum_k A_jk x_k <= 0, x >= 0, x w = 0."""
+        scale = max((abs(v) for v in b.values()), default=0.0) or 1.0
+        # largest sets first: a body resting on three or four stops is then pinned
+        for size in range(len(cand), -1, -1):
+            for act in combinations(cand, size):
+                inv = self._compliance_inv(act) if act else []
+                if inv is None:
+                    continue
+                x = [sum(inv[r][c] * b[act[c]] for c in range(size)) for r in range(size)]
+                if any(xi < -_TOL_LCP * scale for xi in x):
+                    continue
+                ok = True
+                for j in cand:
+                    if j in act:
+                        continue
+                    n, sn = j
+                    wj = b[j] - sum(sn * sm * self._w[n][m] * x[c]
+                                    for c, (m, sm) in enumerate(act))
+                    if wj > _TOL_LCP * scale:
+                        ok = False
+                        break
+                if ok:
+                    return act, x
+        raise ModelError("Plant: contact problem has no solution (inconsistent stops)")
+
+    def _candidates(self) -> tuple:
+        out = []
+        for n in range(4):
+            for s in (1, -1):
+                if self._phi(self.q, n, s) > -_TOL_POS and self._phid(self.qd, n, s) > -_TOL_VEL:
+                    out.append((n, s))
+        return tuple(out)
+
+    def _free_rhs(self, q: list[float], lam: list[float]) -> tuple[list[float], list[float]]:
+        """Generalised force and flux derivatives without contact forces."""
+        u, k, xm, ym = self.u, self._k, self._xm, self._ym
+        l_leak, r = self.p["L_leak"], self.p["R"]
+        qz, qa, qb = self._qg[0] + u[4], self._qg[1] + u[5], self._qg[2] + u[6]
+        dlam = [0.0] * 4
+        for n in range(4):
+            gap = q[0] + ym[n] * q[1] + xm[n] * q[2] + u[7 + n]
+            if not gap > 0.0:
+                raise ModelError(f"Plant: gap[{n + 1}] = {gap!r} m is not positive "
+                                 f"(rail[{n + 1}] = {u[7 + n]!r} m)")
+            i = lam[n] / (l_leak + 2.0 * k[n] / gap)
+            f = k[n] * i * i / (gap * gap)
+            qz -= f
+            qa -= ym[n] * f
+            qb -= xm[n] * f
+            d = u[n] - r * i
+            dlam[n] = 0.0 if (lam[n] <= 0.0 and d < 0.0) else d
+        return [qz, qa, qb], dlam
+
+    def _rhs(self, q: list[float], qd: list[float], lam: list[float], active: tuple):
+        force, dlam = self._free_rhs(q, lam)
+        acc = self._mv(force)
+        if active:
+            inv = self._compliance_inv(active)
+            b = [self._phid(acc, n, s) for (n, s) in active]
+            x = [sum(inv[r][c] * b[c] for c in range(len(b))) for r in range(len(b))]
+            for (n, s), xi in zip(active, x, strict=True):
+                mg = self._mg[n]
+                acc = [acc[c] - s * xi * mg[c] for c in range(3)]
+        return qd, acc, dlam
+
+    def _rk4(self, h: float, active: tuple) -> tuple[list[float], list[float], list[float]]:
+        q0, v0, l0 = self.q, self.qd, self.lam
+
+        def add(x: list[float], d: list[float], c: float) -> list[float]:
+            return [x[j] + c * d[j] for j in range(len(x))]
+
+        k1 = self._rhs(q0, v0, l0, active)
+        k2 = self._rhs(add(q0, k1[0], h / 2), add(v0, k1[1], h / 2), add(l0, k1[2], h / 2),
+                       active)
+        k3 = self._rhs(add(q0, k2[0], h / 2), add(v0, k2[1], h / 2), add(l0, k2[2], h / 2),
+                       active)
+        k4 = self._rhs(add(q0, k3[0], h), add(v0, k3[1], h), add(l0, k3[2], h), active)
+        out = []
+        for j, x in enumerate((q0, v0, l0)):
+            out.append([x[c] + h / 6 * (k1[j][c] + 2 * k2[j][c] + 2 * k3[j][c] + k4[j][c])
+                        for c in range(len(x))])
+        out[2] = [max(x, 0.0) for x in out[2]]  # the chopper's diodes: i >= 0
+        return out[0], out[1], out[2]
+
+    def _project(self) -> None:
+        """Put the points of the active set exactly on their stops (positions and velocities)."""
+        act = self.active
+        if not act:
+            return
+        pts = {n for n, _ in act}
+        if len(pts) >= 3:
+            # fully supported: the pose follows exactly from the stop heights (eq. 10)
+            g = [None] * 4
+            for n, s in act:
+                g[n] = self._lim[s]
+            if g[3] is None:
+                g[3] = g[1] + g[2] - g[0]
+            elif g[0] is None:
+                g[0] = g[1] + g[2] - g[3]
+            elif g[1] is None:
+                g[1] = g[0] + g[3] - g[2]
+            elif g[2] is None:
+                g[2] = g[0] + g[3] - g[1]
+            a, b = self.p["a"], self.p["b"]
+            self.q = [(g[0] + g[1] + g[2] + g[3]) / 4.0, (g[0] - g[1] + g[2] - g[3]) / (4.0 * b),
+                      (-g[0] - g[1] + g[2] + g[3]) / (4.0 * a)]
+            self.qd = [0.0, 0.0, 0.0]
+            return
+        inv = self._compliance_inv(act)
+        for vec, err in ((self.q, [self._phi(self.q, n, s) for n, s in act]),
+                         (self.qd, [self._phid(self.qd, n, s) for n, s in act])):
+            x = [sum(inv[r][c] * err[c] for c in range(len(err))) for r in range(len(err))]
+            for (n, s), xi in zip(act, x, strict=True):
+                mg = self._mg[n]
+                for c in range(3):
+                    vec[c] -= s * xi * mg[c]
+
+    def _update_contacts(self) -> None:
+        """Contact set for the next interval from the acceleration LCP."""
+        cand = self._candidates()
+        if not cand:
+            self.active = ()
+            return
+        force, _ = self._free_rhs(self.q, self.lam)
+        acc = self._mv(force)
+        act, _ = self._lcp(cand, {j: self._phid(acc, *j) for j in cand})
+        self.active = act
+
+    def _impact(self) -> None:
+        """Perfectly inelastic impact on the stops the body is at."""
+        cand = tuple((n, s) for n in range(4) for s in (1, -1)
+                     if self._phi(self.q, n, s) > -_TOL_POS)
+        b = {j: self._phid(self.qd, *j) for j in cand}
+        act, x = self._lcp(cand, b)
+        for (n, s), xi in zip(act, x, strict=True):
+            mg = self._mg[n]
+            self.qd = [self.qd[c] - s * xi * mg[c] for c in range(3)]
+
+    def _max_penetration(self, q: list[float], active: tuple) -> float:
+        return max(self._phi(q, n, s) for n in range(4) for s in (1, -1)
+                   if (n, s) not in active)
+
+    def _substep(self, h: float) -> None:
+        remaining = h
+        for _ in range(16):  # at most a few impacts in one substep
+            act = self.active
+            q1, v1, l1 = self._rk4(remaining, act)
+            if self._max_penetration(q1, act) <= _TOL_POS:
+                self.q, self.qd, self.lam = q1, v1, l1
+                self._project()
+                self._update_contacts()
+                return
+            lo, hi = 0.0, 1.0  # bisection on the fraction of the step to the first impact
+            for _ in range(50):
+                mid = 0.5 * (lo + hi)
+                qm = self._rk4(mid * remaining, act)[0]
+                if self._max_penetration(qm, act) > 0.0:
+                    hi = mid
+                else:
+                    lo = mid
+            self.q, self.qd, self.lam = self._rk4(hi * remaining, act)
+            remaining *= 1.0 - hi
+            self.active = tuple(sorted(set(act) | {
+                (n, s) for n in range(4) for s in (1, -1) if self._phi(self.q, n, s) > 0.0}))
+            self._project()
+            self._impact()
+            self._update_contacts()
+            self._project()
+            if remaining <= 0.0:
+                return
+        raise ModelError("Plant: too many impacts in one internal step")
+
+    # -------------------------------------------------------------------- API
+    def step(self, dt: float) -> None:
+        """Advance by `dt` seconds with the inputs in `u` held."""
+        if not dt > 0.0 or not math.isfinite(dt):
+            raise ModelError(f"Plant: step size {dt!r} s must be positive and finite")
+        for name, value in zip(self._inputs, self.u, strict=True):
+            if not math.isfinite(value):
+                raise ModelError(f"Plant: input {name} = {value!r} is not finite")
+        n = max(1, math.ceil(dt / self.p["h_max"] - 1e-9))
+        h = dt / n
+        for _ in range(n):
+            self._substep(h)
+        self.time += dt
+
+    def forces(self, q: list[float] | None = None,
+               currents: list[float] | None = None) -> list[float]:
+        """Magnet forces at pose q with coil currents (default: the present state)."""
+        q = self.q if q is None else q
+        gaps = self.gaps(q)
+        cur = self.currents() if currents is None else currents
+        return [self._k[n] * cur[n] ** 2 / gaps[n] ** 2 for n in range(4)]
+
+    def gaps(self, q: list[float] | None = None) -> list[float]:
+        q = self.q if q is None else q
+        u = self.u
+        return [q[0] + self._ym[n] * q[1] + self._xm[n] * q[2] + u[7 + n] for n in range(4)]
+
+    def currents(self) -> list[float]:
+        gaps = self.gaps()
+        l_leak = self.p["L_leak"]
+        return [self.lam[n] / (l_leak + 2.0 * self._k[n] / gaps[n]) for n in range(4)]
+
+    def set_currents(self, currents: list[float]) -> None:
+        """Set the coil flux linkages so that the coils carry `currents` at the present gaps."""
+        gaps = self.gaps()
+        self.lam = [currents[n] * (self.p["L_leak"] + 2.0 * self._k[n] / gaps[n])
+                    for n in range(4)]
+
+    def accelerations(self, q: list[float], currents: list[float]) -> list[float]:
+        """Free (no contact) generalised accelerations at pose q with given coil currents."""
+        gaps = self.gaps(q)
+        lam = [currents[n] * (self.p["L_leak"] + 2.0 * self._k[n] / gaps[n]) for n in range(4)]
+        return self._mv(self._free_rhs(q, lam)[0])
+
+    def contacts(self) -> list[int]:
+        """Per stop point: 1 on the skid, -1 on the catcher, 0 free."""
+        out = []
+        for n in range(4):
+            if self._phi(self.q, n, 1) > -_TOL_POS:
+                out.append(1)
+            elif self._phi(self.q, n, -1) > -_TOL_POS:
+                out.append(-1)
+            else:
+                out.append(0)
+        return out
+
+    def outputs(self) -> list[float]:
+        """Outputs in declared order: gap[1..4], i[1..4], z, alpha, beta, F[1..4], contact[1..4].
+
+        (`steps` is the FMU wrapper's.)
+        """
+        gaps = self.gaps()
+        cur = self.currents()
+        forces = [self._k[n] * cur[n] ** 2 / gaps[n] ** 2 for n in range(4)]
+        return gaps + cur + list(self.q) + forces + self.contacts()

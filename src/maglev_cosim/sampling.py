@@ -1,0 +1,99 @@
+"""The sampling rule shared by the discrete blocks (standard library only; bundled).
+
+A block with sample period Ts samples its inputs at t_k = k Ts and the output
+computed from them becomes visible at t_{k+1} (a one-sample computation delay,
+as on the DSP and dSPACE).  A master may step the block with any communication
+step: every sample instant in [t, t + dt) is processed with the inputs held
+since t, and after the step the output visible at t + dt is the one computed
+at the latest sample k with (k + 1) Ts <= t + dt.  Stepped at Ts or at any
+integer fraction of Ts the block therefore behaves identically.
+"""
+
+from __future__ import annotations
+
+import math
+
+from .interface import BlockInterface, check_parameters
+from .plant import ModelError
+
+# Instants closer than this fraction of Ts count as equal (float communication points).
+_EPS = 1e-6
+
+
+class SampledBlock:
+    """Base of the controller and the current loop: inputs in `u`, `step(t, dt)`, `outputs()`."""
+
+    interface: BlockInterface
+
+    def __init__(self, parameters: dict[str, float] | None = None) -> None:
+        self.p = check_parameters(self.interface, dict(parameters or {}))
+        self._inputs = [v.name for v in self.interface.inputs]
+        self.u = [v.start for v in self.interface.inputs]
+        self.configure()
+        self.reset()
+
+    def configure(self) -> None:
+        """Derive constants from `p`; called again after tunable parameters change."""
+
+    def reset(self) -> None:
+        self.k = 0  # index of the next sample
+        self.y = self.initial_outputs()
+        self._pending: list[tuple[int, list[float]]] = []
+        self.reset_state()
+
+    def reset_state(self) -> None:
+        """Reset the block's own dynamic state."""
+
+    def initial_outputs(self) -> list[float]:
+        """Outputs visible before the first computed sample becomes visible."""
+        raise NotImplementedError
+
+    def compute(self) -> list[float]:
+        """One sample: read `u`, update the state, return the outputs to show one period later."""
+        raise NotImplementedError
+
+    def set_parameter(self, name: str, value: float) -> None:
+        """Change one parameter (tunable ones during a run); checked like the start values."""
+        p = dict(self.p)
+        p[name] = value
+        self.p = check_parameters(self.interface, p)
+        self.configure()
+
+    def dynamic_state(self) -> tuple:
+        """The block's own state as nested tuples of numbers."""
+        return ()
+
+    def set_dynamic_state(self, state: tuple) -> None:
+        """Inverse of `dynamic_state`."""
+
+    def get_state(self) -> tuple:
+        return (self.k, tuple(self.y), tuple((k, tuple(y)) for k, y in self._pending),
+                self.dynamic_state())
+
+    def set_state(self, state: tuple) -> None:
+        k, y, pending, dyn = state
+        self.k, self.y = k, list(y)
+        self._pending = [(j, list(v)) for j, v in pending]
+        self.set_dynamic_state(dyn)
+
+    def step(self, t: float, dt: float) -> None:
+        ts = self.p["Ts"]
+        if not dt > 0.0 or not math.isfinite(dt):
+            raise ModelError(f"{self.interface.name}: step size {dt!r} s must be positive "
+                             "and finite")
+        for name, value in zip(self._inputs, self.u, strict=True):
+            if not math.isfinite(value):
+                raise ModelError(f"{self.interface.name}: input {name} = {value!r} is not finite")
+        t_end = (t + dt) / ts
+        while self.k < t_end - _EPS:
+            self._pending.append((self.k, self.compute()))
+            self.k += 1
+        while self._pending and self._pending[0][0] + 1 <= t_end + _EPS:
+            self.y = self._pending.pop(0)[1]
+
+    def outputs(self) -> list[float]:
+        return self.y
+
+
+def clamp(x: float, lo: float, hi: float) -> float:
+    return lo if x < lo else hi if x > hi else x
