@@ -80,10 +80,7 @@ def simulate(stop_time: float, parameters: dict[str, dict[str, float]] | None = 
         t = tick * schedule.base_step
         for n in due:
             dt = schedule.ticks[n] * schedule.base_step
-            if n == "Plant":
-                blocks[n].step(dt)
-            else:
-                blocks[n].step(t, dt)
+            blocks[n].step(t, dt)
     if n_ticks % record_every == 0:
         record(n_ticks)
     return rec

@@ -11,8 +11,9 @@ Per sample k (period Ts, see sampling.py for when inputs are read and outputs sh
    gap is too large, which calls for more current): P and I on e, D on the
    measurement through a first-order filter Tf discretised exactly
    (``D(z) = Kd/Tf (z - 1)/(z - exp(-Ts/Tf))``), the integrator by backward
-   Euler (``Ki Ts z/(z - 1)``) with conditional integration as anti-windup
-   (no integration while the output is limited and the error drives it further);
+   Euler (``Ki Ts z/(z - 1)``); anti-windup by clamping: while the output is
+   limited and the error drives it further, the integrator grows only up to
+   what the limit leaves and never beyond;
 4. the mode currents back to the coils by eq. 11:
    ``i_ref[n] = I_bias + i_z + sgn(y_n) i_alpha + sgn(x_n) i_beta``, each limited
    to [0, I_max].
@@ -115,8 +116,12 @@ class Controller(SampledBlock):
             self._xf[j] = a_f * self._xf[j] + (1.0 - a_f) * y
             xi = self._xi[j] + ki_ts * e
             v = kp * e + xi + d
-            if (v > lim and e > 0.0) or (v < -lim and e < 0.0):
-                xi = self._xi[j]  # anti-windup: hold the integrator
+            # anti-windup: integrate only up to the limit, never further into it
+            if v > lim and e > 0.0:
+                xi = max(self._xi[j], lim - kp * e - d)
+                v = kp * e + xi + d
+            elif v < -lim and e < 0.0:
+                xi = min(self._xi[j], -lim - kp * e - d)
                 v = kp * e + xi + d
             self._xi[j] = xi
             out.append(clamp(v, -lim, lim))

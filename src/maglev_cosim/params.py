@@ -63,3 +63,7 @@ def equilibrium_current(p: dict[str, float], gap: float) -> float:
 def inductance(p: dict[str, float], gap: float) -> float:
     """L(gap) = L_leak + 2 k / gap [H]."""
     return p["L_leak"] + 2.0 * force_constant(p) / gap
+
+
+class ModelError(RuntimeError):
+    """A run-time failure of a block: names the block, the variable and the value."""

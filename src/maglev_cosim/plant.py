@@ -42,14 +42,11 @@ from itertools import combinations
 
 from . import params as _params
 from .interface import PLANT, check_parameters
+from .params import ModelError
 
 _TOL_POS = 1e-12  # m: a stop point this close to its stop is on it
 _TOL_VEL = 1e-9  # m/s: ... and not moving away faster than this is in contact
 _TOL_LCP = 1e-9  # relative tolerance of the complementarity conditions
-
-
-class ModelError(RuntimeError):
-    """A run-time failure of a block: names the block, the variable and the value."""
 
 
 def _solve(a: list[list[float]], b: list[float]) -> list[float] | None:
@@ -338,8 +335,9 @@ class Plant:
         raise ModelError("Plant: too many impacts in one internal step")
 
     # -------------------------------------------------------------------- API
-    def step(self, dt: float) -> None:
-        """Advance by `dt` seconds with the inputs in `u` held."""
+    def step(self, t: float, dt: float) -> None:
+        """Advance from t by `dt` seconds with the inputs in `u` held (the plant is
+        time-invariant: t is taken for the blocks' common interface)."""
         if not dt > 0.0 or not math.isfinite(dt):
             raise ModelError(f"Plant: step size {dt!r} s must be positive and finite")
         for name, value in zip(self._inputs, self.u, strict=True):

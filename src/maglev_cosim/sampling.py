@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 
 from .interface import BlockInterface, check_parameters
-from .plant import ModelError
+from .params import ModelError
 
 # Instants closer than this fraction of Ts count as equal (float communication points).
 _EPS = 1e-6

@@ -1,0 +1,15 @@
+"""PythonFMU entry point of the CurrentLoop FMU: declarations and control law live in the
+library.
+
+build_fmus.py bundles the library under a name private to this FMU and rewrites
+the imports below to it.
+"""
+
+from maglev_cosim.current_loop import CurrentLoop as CurrentLoopModel
+from maglev_cosim.fmi_slave import BlockSlave
+from maglev_cosim.interface import CURRENT_LOOP
+
+
+class CurrentLoop(BlockSlave):
+    interface = CURRENT_LOOP
+    model_class = CurrentLoopModel

@@ -1,0 +1,191 @@
+"""The generic PythonFMU wrapper of a block: variables from the declaration, calls into
+the plain model.  Bundled into every FMU (with pythonfmu's own Python part).
+
+PythonFMU 0.7.0 turns any Python exception that leaves a callback into fmi2Fatal
+and then keeps using objects it has already released, which can crash the host.
+So nothing here lets an exception escape: errors are logged through the FMI
+logger, the instance is marked failed, and `do_step` returns False (fmi2Discard)
+from then on.
+"""
+
+from __future__ import annotations
+
+import math
+import traceback
+
+from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Slave, Fmi2Variability
+from pythonfmu.enums import Fmi2Status
+from pythonfmu.variables import Integer, Real
+
+from .interface import PARAMETER, BlockInterface, Variable
+from .params import ModelError, ParameterError
+
+_TIME_TOL = 1e-9  # relative tolerance on the communication point
+
+
+class BlockSlave(Fmi2Slave):
+    """Subclasses set `interface` (a BlockInterface) and `model_class`."""
+
+    interface: BlockInterface
+    model_class: type
+
+    def __init__(self, **kwargs: object) -> None:
+        super().__init__(**kwargs)
+        itf = self.interface
+        self.description = itf.description
+        self.default_experiment = DefaultExperiment(start_time=0.0,
+                                                    step_size=itf.default_step)
+        self._params = itf.default_parameters()
+        self._u = [v.start for v in itf.inputs]
+        self._in_index = {v.name: k for k, v in enumerate(itf.inputs)}
+        self._out_index = {v.name: k for k, v in enumerate(itf.outputs)}
+        self._model = None
+        self._initialized = False
+        self._failed: str | None = None
+        self._time = 0.0
+        self._steps = 0
+        self._steps_k = self._out_index.get("steps")
+        self._y: list | None = None  # outputs cached until an input, parameter or step
+        for var in itf.variables:
+            self._register(var)
+
+    # --------------------------------------------------------------- variables
+    def _register(self, var: Variable) -> None:
+        causality = getattr(Fmi2Causality, var.causality)
+        variability = getattr(Fmi2Variability, var.variability)
+        kind = Integer if var.type == "Integer" else Real
+        name = var.name
+        if var.causality == PARAMETER:
+            getter = lambda: self._params[name]  # noqa: E731
+            setter = lambda value: self._set_parameter(var, value)  # noqa: E731
+        elif var.causality == "input":
+            k = self._in_index[name]
+            getter = lambda: self._u[k]  # noqa: E731
+            setter = lambda value: self._set_input(k, value)  # noqa: E731
+        else:
+            k = self._out_index[name]
+            getter = lambda: self._output(k)  # noqa: E731
+            setter = None
+        self.register_variable(
+            kind(name, causality=causality, variability=variability,
+                 description=var.description, getter=getter, setter=setter),
+            nested=False)
+
+    def to_xml(self, model_options: dict[str, str] | None = None) -> object:
+        """PythonFMU's model description, with start values written exactly (it rounds to
+        16 digits, so a master applying them would change the parameters slightly)."""
+        root = super().to_xml(model_options or {})
+        for sv in root.find("ModelVariables"):
+            typ = sv[0]
+            if typ.get("start") is not None:
+                var = self.interface[sv.get("name")]
+                typ.set("start", repr(int(var.start)) if var.type == "Integer"
+                        else repr(float(var.start)))
+        return root
+
+    def _set_parameter(self, var: Variable, value: float) -> None:
+        try:
+            if self._initialized:
+                if var.variability != "tunable":
+                    raise ParameterError(self.interface.name, var.name, value,
+                                         "is a fixed parameter: it cannot change during a run")
+                self._model.set_parameter(var.name, value)
+            else:
+                why = var.check(value)
+                if why is not None:
+                    raise ParameterError(self.interface.name, var.name, value, why)
+                self._model = None  # rebuilt with the new value when next needed
+            self._params[var.name] = value
+            self._y = None
+        except Exception as exc:  # noqa: BLE001 - must not escape into PythonFMU
+            self._fail(exc)
+
+    def _set_input(self, k: int, value: float) -> None:
+        self._u[k] = float(value)
+        self._y = None
+
+    def _output(self, k: int) -> float:
+        if k == self._steps_k:
+            return self._steps
+        if self._y is None:
+            try:
+                model = self._ensure_model()
+                if model is None:
+                    return math.nan
+                self._y = list(model.outputs())
+            except Exception as exc:  # noqa: BLE001
+                self._fail(exc)
+                return math.nan
+        return self._y[k]
+
+    # ---------------------------------------------------------------- model
+    def _ensure_model(self) -> object | None:
+        if self._model is None and self._failed is None:
+            try:
+                self._model = self.model_class(self._params)
+                self._model.u = self._u  # the wrapper's input list is the model's
+            except Exception as exc:  # noqa: BLE001
+                self._fail(exc)
+        return self._model
+
+    def _fail(self, exc: BaseException) -> None:
+        if isinstance(exc, (ParameterError, ModelError)):
+            msg = str(exc)
+        else:
+            msg = f"{self.interface.name}: internal error: {exc!r}\n{traceback.format_exc()}"
+        if self._failed is None:
+            self._failed = msg
+        self.log(msg, Fmi2Status.error)
+
+    # ------------------------------------------------------------ lifecycle
+    def setup_experiment(self, start_time: float, stop_time: float | None = None,
+                         tolerance: float | None = None) -> None:
+        self._time = float(start_time)
+
+    def exit_initialization_mode(self) -> None:
+        model = self._ensure_model()
+        if model is not None and hasattr(model, "reset"):
+            try:
+                model.reset()  # outputs before the first sample from the initial inputs
+                self._y = None
+            except Exception as exc:  # noqa: BLE001
+                self._fail(exc)
+        self._initialized = True
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        if self._failed is not None:
+            self.log(f"{self.interface.name}: not stepping after an error: {self._failed}",
+                     Fmi2Status.error)
+            return False
+        try:
+            if abs(current_time - self._time) > _TIME_TOL * max(1.0, abs(self._time)):
+                raise ModelError(f"{self.interface.name}: doStep at t = {current_time!r} s, "
+                                 f"but the FMU is at t = {self._time!r} s")
+            self._ensure_model().step(current_time, step_size)
+            self._time = current_time + step_size
+            self._steps += 1
+            self._y = None
+            return True
+        except Exception as exc:  # noqa: BLE001
+            self._fail(exc)
+            return False
+
+    # ---------------------------------------------------------------- state
+    def _get_fmu_state(self) -> dict:
+        model = self._ensure_model()
+        return {"params": dict(self._params), "u": list(self._u), "time": self._time,
+                "steps": self._steps, "initialized": self._initialized,
+                "model": model.get_state() if model is not None else None}
+
+    def _set_fmu_state(self, state: dict) -> None:
+        try:
+            self._params = dict(state["params"])
+            self._u[:] = state["u"]
+            self._time, self._steps = state["time"], state["steps"]
+            self._initialized = state["initialized"]
+            self._model = None
+            self._y = None
+            if state["model"] is not None:
+                self._ensure_model().set_state(state["model"])
+        except Exception as exc:  # noqa: BLE001
+            self._fail(exc)

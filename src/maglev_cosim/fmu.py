@@ -1,0 +1,162 @@
+"""One FMI 2.0 co-simulation FMU instance on FMPy, addressed by variable names.
+
+Nothing here assumes PythonFMU or these blocks.  Every FMI call goes through
+FMPy, which raises on a bad status; the errors are re-raised naming the
+instance, and the FMU's log messages are kept so the error can quote them.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping
+from ctypes import byref
+from pathlib import Path
+
+from fmpy import calloc, extract, free, read_model_description
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
+from fmpy.logging import addLoggerProxy
+from fmpy.model_description import ModelDescription
+
+_KEEP_LOADED: list = []
+
+
+class FmuError(RuntimeError):
+    """An FMU refused a call or a value: names the instance, the variable and the value."""
+
+
+class Fmu:
+    """A loaded FMU (extracted once); `instantiate` makes independent instances."""
+
+    def __init__(self, path: str | Path, unzip_dir: str | Path | None = None) -> None:
+        self.path = Path(path)
+        if not self.path.exists():
+            raise FmuError(f"FMU not found: {self.path}")
+        self.md: ModelDescription = read_model_description(str(self.path))
+        if self.md.coSimulation is None:
+            raise FmuError(f"{self.path.name}: not a co-simulation FMU")
+        self.unzip_dir = str(unzip_dir) if unzip_dir else extract(str(self.path))
+        self.variables = {v.name: v for v in self.md.modelVariables}
+
+    def var(self, name: str):  # noqa: ANN201 - fmpy's ScalarVariable
+        try:
+            return self.variables[name]
+        except KeyError:
+            raise FmuError(f"{self.md.modelName}: no variable {name!r}") from None
+
+    def instantiate(self, instance_name: str, logging: bool = False) -> Instance:
+        return Instance(self, instance_name, logging)
+
+
+class Instance:
+    """One FMU instance.  Never reused after `free` (FMPy unloads the library)."""
+
+    def __init__(self, fmu: Fmu, name: str, logging: bool = False) -> None:
+        self.fmu, self.name = fmu, name
+        self.messages: list[str] = []
+        self._slave = FMU2Slave(guid=fmu.md.guid, unzipDirectory=fmu.unzip_dir,
+                                modelIdentifier=fmu.md.coSimulation.modelIdentifier,
+                                instanceName=name)
+        self._freed = False
+
+        def logger(component: object, instance: bytes, status: int, category: bytes,
+                   message: bytes) -> None:
+            self.messages.append(message.decode(errors="replace"))
+
+        # keep the ctypes objects alive as long as the instance
+        self._callbacks = fmi2CallbackFunctions()
+        self._callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(byref(self._callbacks))
+        self._slave.instantiate(callbacks=self._callbacks, loggingOn=logging)
+        self.time = 0.0
+
+    # ------------------------------------------------------------ by name
+    def refs(self, names: Iterable[str]) -> tuple[list[int], list[str]]:
+        vs = [self.fmu.var(n) for n in names]
+        return [v.valueReference for v in vs], [v.type for v in vs]
+
+    def set(self, values: Mapping[str, float]) -> None:
+        for name, value in values.items():
+            v = self.fmu.var(name)
+            try:
+                if v.type == "Real":
+                    self._slave.setReal([v.valueReference], [float(value)])
+                elif v.type in ("Integer", "Enumeration"):
+                    self._slave.setInteger([v.valueReference], [int(value)])
+                elif v.type == "Boolean":
+                    self._slave.setBoolean([v.valueReference], [bool(value)])
+                else:
+                    self._slave.setString([v.valueReference], [str(value)])
+            except Exception as exc:
+                raise FmuError(f"{self.name}: setting {name} = {value!r} failed: "
+                               f"{exc}{self._log_tail()}") from exc
+
+    def get(self, names: Iterable[str]) -> list[float]:
+        out = []
+        for name in names:
+            v = self.fmu.var(name)
+            if v.type == "Real":
+                out.append(self._slave.getReal([v.valueReference])[0])
+            elif v.type in ("Integer", "Enumeration"):
+                out.append(self._slave.getInteger([v.valueReference])[0])
+            elif v.type == "Boolean":
+                out.append(self._slave.getBoolean([v.valueReference])[0])
+            else:
+                out.append(self._slave.getString([v.valueReference])[0])
+        return out
+
+    # ---------------------------------------------------------- lifecycle
+    def setup(self, start_time: float = 0.0, start_values: Mapping[str, float] | None = None,
+              inputs: Mapping[str, float] | None = None) -> None:
+        """Start values and initial inputs, then through initialization mode."""
+        try:
+            self._slave.setupExperiment(startTime=start_time)
+            self.set(start_values or {})
+            self._slave.enterInitializationMode()
+            self.set(inputs or {})
+            self._slave.exitInitializationMode()
+        except FmuError:
+            raise
+        except Exception as exc:
+            raise FmuError(f"{self.name}: initialization failed: {exc}{self._log_tail()}") \
+                from exc
+        self.time = start_time
+
+    def step(self, t: float, dt: float) -> None:
+        try:
+            self._slave.doStep(currentCommunicationPoint=t, communicationStepSize=dt)
+        except Exception as exc:
+            raise FmuError(f"{self.name}: doStep(t = {t!r}, dt = {dt!r}) failed: "
+                           f"{exc}{self._log_tail()}") from exc
+        self.time = t + dt
+
+    def _log_tail(self) -> str:
+        return ("; the FMU said: " + " | ".join(self.messages[-3:])) if self.messages else ""
+
+    def free(self) -> None:
+        """Terminate and free the instance; the FMU's library stays loaded.
+
+        FMPy's freeInstance also unloads the shared library.  A library that still
+        runs code of its own (PythonFMU keeps an interpreter worker thread) then
+        crashes the process when it is loaded again, so libraries are kept for the
+        life of the process, as most FMI masters do.
+        """
+        if self._freed:
+            return
+        self._freed = True
+        try:
+            self._slave.fmi2Terminate(self._slave.component)
+        finally:
+            self._slave.fmi2FreeInstance(self._slave.component)
+            _KEEP_LOADED.append(self._slave.dll)
+
+
+def finite(values: Iterable[float]) -> bool:
+    return all(math.isfinite(v) for v in values)
