@@ -1,6 +1,11 @@
-"""Build build/Plant.fmu, build/Controller.fmu and build/CurrentLoop.fmu.
+"""Build the three FMUs and pack the SSP.
 
-Usage: python build_fmus.py [--out build]
+Writes build/Plant.fmu, build/Controller.fmu, build/CurrentLoop.fmu and
+build/EMSVehicle.ssp (ssp/SystemStructure.ssd at the root, the FMUs and the
+ssp/resources/*.ssv parameter sets under resources/).
+
+  python build_fmus.py                    # build all
+  python build_fmus.py --regenerate-ssp   # rewrite ssp/ from the declarations first
 """
 
 from __future__ import annotations
@@ -12,15 +17,24 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent
 sys.path.insert(0, str(ROOT / "src"))  # works from a plain checkout too
 
+from maglev_cosim import ssp  # noqa: E402
 from maglev_cosim.build import build_all  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=ROOT / "build", help="output folder")
+    ap.add_argument("--regenerate-ssp", action="store_true",
+                    help="rewrite ssp/ from the interface declarations before packing")
     args = ap.parse_args(argv)
+    if args.regenerate_ssp:
+        for path in ssp.write_sources(ROOT / "ssp"):
+            print(f"wrote {path}")
     for path in build_all(ROOT / "fmus", args.out):
         print(f"built {path}")
+    archive = ssp.pack(ROOT / "ssp", args.out, args.out / f"{ssp.SYSTEM_NAME}.ssp")
+    ssp.read(archive)  # the packed system must read back and validate
+    print(f"packed {archive}")
     return 0
 
 

@@ -1,13 +1,11 @@
 """The three plain blocks in a closed loop, without FMI, on an integer-tick schedule.
 
-Used as the reference the co-simulation is checked against, and to run scenarios
-without building FMUs.  The schedule is the multi-rate one of the system: a base
-tick, and per block a step of a whole number of ticks.  At each tick, every block
-whose step starts there first reads its connected inputs from the outputs the
-others show at that instant (outputs as they were before any block is stepped at
-this tick), then all due blocks step.  With this "all read, then all step" rule
-every connection has a delay of one step of the receiving block's source, the
-same whatever the order of the blocks.
+The reference the co-simulation is checked against, and a way to run scenarios
+without building FMUs.  Its schedule and transfer rule are the orchestrator's
+default ones, written out plainly: a base tick; per block a step of a whole
+number of ticks; a block's output is published at the end of the step that
+produced it; at each tick the blocks due to step take their inputs from the
+published outputs, then step.
 """
 
 from __future__ import annotations
@@ -61,26 +59,23 @@ def simulate(stop_time: float, parameters: dict[str, dict[str, float]] | None = 
         blocks[n].reset()
     names = [f"{n}.{v.name}" for n in blocks for v in BLOCKS[n].outputs if v.name != "steps"]
     rec: dict[str, list[float]] = {"time": [], **{k: [] for k in names}}
-
-    def record(tick: int) -> None:
-        rec["time"].append(tick * schedule.base_step)
-        for n, b in blocks.items():
-            for v, y in zip(BLOCKS[n].outputs, b.outputs(), strict=False):
-                rec[f"{n}.{v.name}"].append(y)
-
     n_ticks = round(stop_time / schedule.base_step)
-    for tick in range(n_ticks):
-        if tick % record_every == 0:
-            record(tick)
+    pub = {n: list(b.outputs()) for n, b in blocks.items()}
+    for tick in range(n_ticks + 1):
         due = [n for n in blocks if tick % schedule.ticks[n] == 0]
-        outs = {n: b.outputs() for n, b in blocks.items()}
+        for n in due:  # the step that ended now is published now
+            pub[n] = list(blocks[n].outputs())
+        if tick % record_every == 0:
+            rec["time"].append(tick * schedule.base_step)
+            for n in blocks:
+                for v, y in zip(BLOCKS[n].outputs, pub[n], strict=False):
+                    rec[f"{n}.{v.name}"].append(y)
+        if tick == n_ticks:
+            break
         for n in due:
             for u, k, src, j in by_dst[n]:
-                u[k] = outs[src][j]
+                u[k] = pub[src][j]
         t = tick * schedule.base_step
         for n in due:
-            dt = schedule.ticks[n] * schedule.base_step
-            blocks[n].step(t, dt)
-    if n_ticks % record_every == 0:
-        record(n_ticks)
+            blocks[n].step(t, schedule.ticks[n] * schedule.base_step)
     return rec
