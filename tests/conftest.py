@@ -9,11 +9,30 @@ ROOT = Path(__file__).resolve().parents[1]
 @pytest.fixture(scope="session")
 def fmu_dir(tmp_path_factory) -> Path:
     """The three FMUs, built once per test session from the working tree."""
+    from maglev_cosim import ssp
     from maglev_cosim.build import build_all
 
     out = tmp_path_factory.mktemp("fmus")
     build_all(ROOT / "fmus", out)
+    ssp.pack(ROOT / "ssp", out, out / "EMSVehicle.ssp")
     return out
+
+
+@pytest.fixture(scope="session")
+def system_ssp(fmu_dir) -> Path:
+    """build/EMSVehicle.ssp as build_fmus.py packs it, from this session's FMUs."""
+    return fmu_dir / "EMSVehicle.ssp"
+
+
+@pytest.fixture()
+def ssp_folder(system_ssp, tmp_path) -> Path:
+    """An unpacked copy of the system, for tests that edit it."""
+    import zipfile
+
+    folder = tmp_path / "system"
+    with zipfile.ZipFile(system_ssp) as z:
+        z.extractall(folder)
+    return folder
 
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))

@@ -40,8 +40,15 @@ class Fmu:
         self.md: ModelDescription = read_model_description(str(self.path))
         if self.md.coSimulation is None:
             raise FmuError(f"{self.path.name}: not a co-simulation FMU")
-        self.unzip_dir = str(unzip_dir) if unzip_dir else extract(str(self.path))
+        self._unzip_dir = str(unzip_dir) if unzip_dir else None
         self.variables = {v.name: v for v in self.md.modelVariables}
+
+    @property
+    def unzip_dir(self) -> str:
+        """Extracted on first use: reading the model description needs no extraction."""
+        if self._unzip_dir is None:
+            self._unzip_dir = extract(str(self.path))
+        return self._unzip_dir
 
     def var(self, name: str):  # noqa: ANN201 - fmpy's ScalarVariable
         try:

@@ -98,6 +98,10 @@ def _fmu_unit(var: object) -> str | None:
     return unit
 
 
+def _a(word: str) -> str:
+    return f"{'an' if word[:1] in 'aeiou' else 'a'} {word}"
+
+
 def check_ports(comp: ssp.Component, fmu: Fmu, step_size: float) -> list[str]:
     """Every mismatch between a component's connectors and parameters and an FMU."""
     problems = []
@@ -109,7 +113,8 @@ def check_ports(comp: ssp.Component, fmu: Fmu, step_size: float) -> list[str]:
             continue
         kind = {"calculatedParameter": "parameter"}.get(c.kind, c.kind)
         if v.causality != kind:
-            problems.append(f"{what}: {c.name} is an {v.causality}, the connector an {c.kind}")
+            problems.append(f"{what}: {c.name} is {_a(v.causality)}, the connector "
+                            f"{_a(c.kind)}")
         if v.type != c.type:
             problems.append(f"{what}: {c.name} is {v.type}, the connector {c.type}")
         unit = _fmu_unit(v)

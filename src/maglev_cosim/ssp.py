@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import os
+import shutil
 import tempfile
 import zipfile
 from dataclasses import dataclass, field
@@ -35,7 +36,11 @@ SSD_NAME = "SystemStructure.ssd"
 
 # the system of the reference: components, their parameter sets and step sizes
 SYSTEM_NAME = "EMSVehicle"
+# component -> file name of its parameter set.  All sets carry the one set name
+# PARAMETER_SET_NAME: ecos applies the sets of one name only (init(parameter_set=...)),
+# libcosim applies every binding.
 PARAMETER_SETS = {"Plant": "Vehicle", "Controller": "Controller", "CurrentLoop": "CurrentLoop"}
+PARAMETER_SET_NAME = "initialValues"
 STEP_SIZES = {"Plant": 5e-5, "Controller": 2e-4, "CurrentLoop": 5e-5}
 BASE_STEP = 5e-5
 STOP_TIME = 1.5
@@ -79,7 +84,7 @@ def _pretty(root: ET.Element) -> bytes:
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True) + b"\n"
 
 
-def parameter_set(block: interface.BlockInterface, name: str) -> bytes:
+def parameter_set(block: interface.BlockInterface, name: str = PARAMETER_SET_NAME) -> bytes:
     """The .ssv with every parameter of `block` at its start value."""
     root = ET.Element(_q("ssv:ParameterSet"), version="1.0", name=name)
     params = ET.SubElement(root, _q("ssv:Parameters"))
@@ -140,7 +145,7 @@ def write_sources(folder: Path) -> list[Path]:
     out[0].write_bytes(system_description())
     for comp, set_name in PARAMETER_SETS.items():
         path = folder / "resources" / f"{set_name}.ssv"
-        path.write_bytes(parameter_set(interface.BLOCKS[comp], set_name))
+        path.write_bytes(parameter_set(interface.BLOCKS[comp]))
         out.append(path)
     return out
 
@@ -424,3 +429,87 @@ def check(system: System) -> None:
                         "round it down, ecos up)")
     if problems:
         raise SspError("; ".join(problems))
+
+
+# --------------------------------------------------------------- effective copy
+def materialize(source: str | Path, dest: Path, parameters: dict[str, object] | None = None,
+                step_sizes: dict[str, float] | None = None, base_step: float | None = None,
+                replace: dict[str, str | Path] | None = None,
+                parameter_set_name: str | None = None) -> Path:
+    """Write an SSP folder that is `source` with overrides applied, for engines that only
+    read files: parameter values ("Component.variable") go into each component's .ssv,
+    step sizes into its osp:StepSizeHint, replacements into its source, the base step
+    into the osp:FixedStepAlgorithm.  Returns the folder."""
+    system = read(source)
+    dest = Path(dest)
+    (dest / "resources").mkdir(parents=True, exist_ok=True)
+    tree = ET.parse(system.root / SSD_NAME)
+    top = tree.getroot()
+    params: dict[str, dict[str, object]] = {n: dict(c.parameters)
+                                            for n, c in system.components.items()}
+    for key, value in (parameters or {}).items():
+        comp, _, var = key.partition(".")
+        if comp not in params:
+            raise SspError(f"override {key}: no component {comp!r}")
+        params[comp][var] = value
+    set_name = parameter_set_name or top.get("name") or "parameters"
+    for el in top.find("ssd:System/ssd:Elements", NS):
+        name = el.get("name")
+        comp = system.components[name]
+        fmu = Path((replace or {}).get(name, comp.source)).resolve()
+        target = dest / "resources" / f"{name}.fmu"
+        if not target.exists():
+            shutil.copy2(fmu, target)  # a copy: `source` may be a temporary extraction
+        el.set("source", f"resources/{name}.fmu")
+        binds = el.find("ssd:ParameterBindings", NS)
+        if binds is not None:
+            el.remove(binds)
+        if params[name]:
+            ps = ET.Element(_q("ssv:ParameterSet"), version="1.0", name=set_name)
+            pe = ET.SubElement(ps, _q("ssv:Parameters"))
+            for var, value in params[name].items():
+                p = ET.SubElement(pe, _q("ssv:Parameter"), name=var)
+                if isinstance(value, bool):
+                    ET.SubElement(p, _q("ssv:Boolean"), value=str(value).lower())
+                elif isinstance(value, int):
+                    ET.SubElement(p, _q("ssv:Integer"), value=str(value))
+                elif isinstance(value, float):
+                    ET.SubElement(p, _q("ssv:Real"), value=_num(value))
+                else:
+                    ET.SubElement(p, _q("ssv:String"), value=str(value))
+            (dest / "resources" / f"{name}.ssv").write_bytes(_pretty(ps))
+            binds = ET.Element(_q("ssd:ParameterBindings"))
+            ET.SubElement(binds, _q("ssd:ParameterBinding"), source=f"resources/{name}.ssv")
+            # ParameterBindings come after Connectors (and ElementGeometry)
+            pos = [k for k, child in enumerate(el)
+                   if child.tag in (_q("ssd:Connectors"), _q("ssd:ElementGeometry"))]
+            el.insert(pos[-1] + 1 if pos else 0, binds)
+        if name in (step_sizes or {}):
+            hint = el.find(f"ssd:Annotations/ssc:Annotation[@type='{OSP_ANNOTATION}']"
+                           "/osp:StepSizeHint", NS)
+            if hint is None:
+                hint = ET.SubElement(_osp_annotation_of(el), _q("osp:StepSizeHint"))
+            hint.set("value", _num(step_sizes[name]))
+    if base_step is not None:
+        exp = top.find("ssd:DefaultExperiment", NS)
+        if exp is None:
+            exp = ET.SubElement(top, _q("ssd:DefaultExperiment"), startTime="0.0")
+        fs = exp.find(f"ssd:Annotations/ssc:Annotation[@type='{OSP_ANNOTATION}']"
+                      "/osp:Algorithm/osp:FixedStepAlgorithm", NS)
+        if fs is None:
+            alg = ET.SubElement(_osp_annotation_of(exp), _q("osp:Algorithm"))
+            fs = ET.SubElement(alg, _q("osp:FixedStepAlgorithm"))
+        fs.set("baseStepSize", _num(base_step))
+    (dest / SSD_NAME).write_bytes(_pretty(top))
+    read(dest)  # what we wrote must be a valid, runnable system
+    return dest
+
+
+def _osp_annotation_of(el: ET.Element) -> ET.Element:
+    anns = el.find("ssd:Annotations", NS)
+    if anns is None:
+        anns = ET.SubElement(el, _q("ssd:Annotations"))
+    for ann in anns.findall("ssc:Annotation", NS):
+        if ann.get("type") == OSP_ANNOTATION:
+            return ann
+    return ET.SubElement(anns, _q("ssc:Annotation"), type=OSP_ANNOTATION)
