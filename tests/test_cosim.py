@@ -17,15 +17,29 @@ REC = scenarios.LIFT_RECORD
 EXPECTED_STEPS = {"Plant": 30000, "Controller": 7500, "CurrentLoop": 30000}
 
 
+_MODULES = {"libcosim": "libcosimpy", "ecos": "ecospy"}
+
+
+class Runs:
+    """Every engine and mode on the same .ssp, recording the same variables every 2e-4 s,
+    each run once, when first asked for."""
+
+    def __init__(self, system_ssp):
+        self.ssp, self.cache = system_ssp, {}
+
+    def __getitem__(self, key):
+        engine, mode = key
+        if engine in _MODULES:
+            pytest.importorskip(_MODULES[engine], reason=f"{engine}: pip install -e '.[engines]'")
+        if key not in self.cache:
+            self.cache[key] = run_engine(engine, self.ssp, record=REC, output_interval=2e-4,
+                                         mode=mode)
+        return self.cache[key]
+
+
 @pytest.fixture(scope="module")
 def runs(system_ssp):
-    """Every engine and mode on the same .ssp, recording the same variables every 2e-4 s."""
-    out = {}
-    for engine, mode in (("internal", "default"), ("internal", "libcosim"),
-                         ("internal", "ecos"), ("libcosim", "default"), ("ecos", "default")):
-        out[(engine, mode)] = run_engine(engine, system_ssp, record=REC, output_interval=2e-4,
-                                         mode=mode)
-    return out
+    return Runs(system_ssp)
 
 
 def on_common_times(a, b):

@@ -123,6 +123,7 @@ def test_the_rules_really_differ():
 
 @pytest.mark.parametrize("engine", ["libcosim", "ecos"])
 def test_third_party_engines_on_the_c_fmus(chain, engine):
+    pytest.importorskip({"libcosim": "libcosimpy", "ecos": "ecospy"}[engine])
     theirs = run_engine(engine, chain, stop_time=N * H, record=["Lag3.y"])
     ours = run_engine("internal", chain, stop_time=N * H, record=["Lag3.y"], mode=engine)
     k = len(ours["time"]) - len(theirs["time"])  # libcosim reports no t = 0 row

@@ -82,7 +82,11 @@ def build_fmu(spec: FmuSpec, fmus_root: Path, out_dir: Path) -> Path:
         code = re.sub(r"\bmaglev_cosim\b", pkg, code) + _KEEPALIVE
         script = stage / f"{Path(spec.script).stem}_{pkg.rsplit('_', 1)[1]}.py"
         script.write_text(code)
-        docs = src_dir if (src_dir / "readme.md").exists() else None
+        docs = None
+        if (src_dir / "readme.md").exists():  # the FMU's documentation/: the readme only
+            docs = stage / "documentation"
+            docs.mkdir()
+            shutil.copy2(src_dir / "readme.md", docs / "readme.md")
         out_dir.mkdir(parents=True, exist_ok=True)
         dest = out_dir / f"{spec.name}.fmu"
         path_before = list(sys.path)

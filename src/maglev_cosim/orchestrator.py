@@ -76,9 +76,9 @@ class Result:
         with path.open("w", newline="") as f:
             w = csv.writer(f)
             w.writerow(self.names)
-            cols = [self.data[n] for n in self.names]
+            cols = [self.data[n].tolist() for n in self.names]  # Python ints and floats
             for row in zip(*cols, strict=True):
-                w.writerow([repr(float(x)) for x in row])
+                w.writerow([repr(x) for x in row])
         return path
 
 
