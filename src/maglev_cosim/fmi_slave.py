@@ -48,6 +48,15 @@ class BlockSlave(Fmi2Slave):
         self._y: list | None = None  # outputs cached until an input, parameter or step
         for var in itf.variables:
             self._register(var)
+        # value reference -> (where, index, variable) for the fast get/set paths below
+        self._lut = []
+        for var in itf.variables:
+            if var.causality == PARAMETER:
+                self._lut.append((0, var.name, var))
+            elif var.causality == "input":
+                self._lut.append((1, self._in_index[var.name], var))
+            else:
+                self._lut.append((2, self._out_index[var.name], var))
 
     # --------------------------------------------------------------- variables
     def _register(self, var: Variable) -> None:
@@ -82,6 +91,59 @@ class BlockSlave(Fmi2Slave):
                 typ.set("start", repr(int(var.start)) if var.type == "Integer"
                         else repr(float(var.start)))
         return root
+
+    # PythonFMU calls these with lists of value references (the variables were registered
+    # in declaration order, so a value reference is the declaration index).
+    def get_real(self, vrs: list[int]) -> list[float]:
+        return self._get(vrs, "Real")
+
+    def get_integer(self, vrs: list[int]) -> list[int]:
+        return self._get(vrs, "Integer")
+
+    def _get(self, vrs: list[int], typ: str) -> list:
+        out = []
+        lut, n = self._lut, len(self._lut)
+        for vr in vrs:
+            if not 0 <= vr < n or lut[vr][2].type != typ:
+                self._fail(ModelError(f"{self.interface.name}: value reference {vr} is not "
+                                      f"a {typ} variable"))
+                out.append(math.nan if typ == "Real" else 0)
+                continue
+            where, k, _ = lut[vr]
+            if where == 2:
+                if k == self._steps_k:
+                    out.append(self._steps)
+                else:
+                    y = self._y
+                    out.append(y[k] if y is not None else self._output(k))
+            elif where == 1:
+                out.append(self._u[k])
+            else:
+                out.append(self._params[k])
+        return out
+
+    def set_real(self, vrs: list[int], values: list[float]) -> None:
+        self._set(vrs, values, "Real")
+
+    def set_integer(self, vrs: list[int], values: list[int]) -> None:
+        self._set(vrs, values, "Integer")
+
+    def _set(self, vrs: list[int], values: list, typ: str) -> None:
+        lut, n = self._lut, len(self._lut)
+        for vr, value in zip(vrs, values, strict=False):
+            if not 0 <= vr < n or lut[vr][2].type != typ:
+                self._fail(ModelError(f"{self.interface.name}: value reference {vr} is not "
+                                      f"a {typ} variable"))
+                continue
+            where, k, var = lut[vr]
+            if where == 1:
+                self._u[k] = float(value)
+                self._y = None
+            elif where == 0:
+                self._set_parameter(var, value)
+            else:
+                self._fail(ModelError(f"{self.interface.name}: {var.name} is an output and "
+                                      f"cannot be set (value {value!r})"))
 
     def _set_parameter(self, var: Variable, value: float) -> None:
         try:

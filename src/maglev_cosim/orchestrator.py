@@ -63,6 +63,8 @@ class Result:
     steps: dict[str, int]  # doStep calls made per component
     wall_seconds: float  # of the stepping loop only
     fmi_calls: int = 0
+    # with run(time_calls=True): {(component, FMI function): [calls, seconds inside]}
+    call_times: dict[tuple[str, str], list] | None = None
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.data[name]
@@ -137,6 +139,98 @@ def check_ports(comp: ssp.Component, fmu: Fmu, step_size: float) -> list[str]:
     return problems
 
 
+class _Port:
+    """One component's prepared FMI calls and buffers for the stepping loop."""
+
+    def __init__(self, name: str, comp: _Comp, co: list[str], ri: list[str], rr: list[str],
+                 rn: list[str]) -> None:
+        slave = comp.inst._slave
+        f = slave._functions
+        self.name, self.ticks, self.sim_comp = name, comp.ticks, comp
+        self.c = slave.component
+        self.do_step, self.get_real = f["fmi2DoStep"], f["fmi2GetReal"]
+        self.set_real, self.get_int = f["fmi2SetReal"], f["fmi2GetInteger"]
+        vr = comp.fmu.var
+
+        def refs(names: list[str]) -> object:
+            return (c_uint * len(names))(*[vr(v).valueReference for v in names])
+
+        self.co, self.co_vr, self.co_val = co, refs(co), (c_double * len(co))()
+        self.ri_, self.ri_vr, self.ri_val = ri, refs(ri), (c_double * len(ri))()
+        self.rr, self.rr_vr, self.rr_val = rr, refs(rr), (c_double * len(rr))()
+        self.rn, self.rn_vr, self.rn_val = rn, refs(rn), (c_int * len(rn))()
+        self.ri = ri
+        self.wires: list[tuple[int, object, int, _Port]] = []
+        self.steps = 0
+        self.calls = 0
+        self.error: Callable[..., None] = lambda *a, **k: None
+
+    def fetch(self) -> None:
+        if self.co:
+            self.calls += 1
+            st = self.get_real(self.c, self.co_vr, len(self.co), self.co_val)
+            if st > _FMI_WARNING:
+                self.error(self.name, "fmi2GetReal", st)
+
+    def fetch_recorded(self) -> None:
+        if self.rr:
+            self.calls += 1
+            st = self.get_real(self.c, self.rr_vr, len(self.rr), self.rr_val)
+            if st > _FMI_WARNING:
+                self.error(self.name, "fmi2GetReal", st)
+        if self.rn:
+            self.calls += 1
+            st = self.get_int(self.c, self.rn_vr, len(self.rn), self.rn_val)
+            if st > _FMI_WARNING:
+                self.error(self.name, "fmi2GetInteger", st)
+
+    def push(self, finishing_tick: int | None) -> None:
+        """Set the connected inputs from the sources' buffers; with `finishing_tick`, only
+        from sources that finish a step at that tick (libcosim's rule)."""
+        if not self.ri:
+            return
+        val = self.ri_val
+        if finishing_tick is None:
+            for k, arr, j, _ in self.wires:
+                val[k] = arr[j]
+        else:
+            for k, arr, j, src in self.wires:
+                if finishing_tick % src.ticks == 0:
+                    val[k] = arr[j]
+        self.calls += 1
+        st = self.set_real(self.c, self.ri_vr, len(self.ri), val)
+        if st > _FMI_WARNING:
+            self.error(self.name, "fmi2SetReal", st, inputs=dict(zip(self.ri, val,
+                                                                     strict=True)))
+
+    def step(self, t: float, base: float) -> None:
+        self.calls += 1
+        st = self.do_step(self.c, t, self.ticks * base, 1)
+        if st > _FMI_WARNING:
+            self.error(self.name, f"fmi2DoStep(t = {t!r})", st)
+        self.steps += 1
+
+
+def _instrument(ports: dict[str, _Port]) -> dict:
+    """Wrap the FMI functions of the ports with timers: {(component, function): [n, s]}."""
+    timers: dict[tuple[str, str], list] = {}
+    for name, p in ports.items():
+        for attr, fn in (("do_step", "fmi2DoStep"), ("get_real", "fmi2GetReal"),
+                         ("set_real", "fmi2SetReal"), ("get_int", "fmi2GetInteger")):
+            acc = timers.setdefault((name, fn), [0, 0.0])
+            raw = getattr(p, attr)
+
+            def timed(*args: object, _f: Callable = raw, _acc: list = acc) -> int:
+                t = _time.perf_counter()
+                st = _f(*args)
+                _acc[1] += _time.perf_counter() - t
+                _acc[0] += 1
+                return st
+
+            setattr(p, attr, timed)
+    return timers
+
+
 class Simulation:
     """An SSP system ready to run.
 
@@ -209,9 +303,12 @@ class Simulation:
     # ---------------------------------------------------------------- running
     def run(self, stop_time: float | None = None, record: Iterable[str] | None = None,
             output_interval: float | None = None,
-            progress: Callable[[float, float], None] | None = None) -> Result:
+            progress: Callable[[float, float], None] | None = None,
+            time_calls: bool = False) -> Result:
         """Run from the start time to `stop_time`; record `record` ("Component.variable",
-        default: every output) every `output_interval` (default: the base step)."""
+        default: every output) every `output_interval` (default: the base step).
+        `time_calls` measures the time spent inside each FMI function (for benchmarks;
+        it adds a little overhead of its own)."""
         sysm, base = self.system, self.base_step
         stop = stop_time if stop_time is not None else sysm.stop_time
         if stop is None or not stop > sysm.start_time:
@@ -228,8 +325,13 @@ class Simulation:
             for v in comp.fmu.md.modelVariables if v.causality == "output"]
         try:
             self._instantiate()
-            plan = self._plan(names)
-            return self._loop(plan, names, n_ticks, every, progress)
+            ports = self._plan(names)
+            for p in ports.values():
+                p.error = self._raise
+            timers = _instrument(ports) if time_calls else None
+            result = self._loop(ports, names, n_ticks, every, progress)
+            result.call_times = timers
+            return result
         finally:
             self._free()
 
@@ -279,180 +381,127 @@ class Simulation:
         if errors:
             print("freeing FMUs: " + "; ".join(errors), file=sys.stderr)
 
-    def _plan(self, record: list[str]) -> dict:
-        """Prepared ctypes arrays: per component the outputs it must publish (connected or
-        recorded, Real ones in one array), its connected inputs, and the wiring."""
-        outs: dict[str, list[str]] = {c: [] for c in self.comps}
+    def _plan(self, record: list[str]) -> dict[str, _Port]:
+        """Prepared ctypes arrays per component: connected outputs (one buffer that the
+        destinations read from), outputs only recorded, connected inputs, the wiring."""
+        conn: dict[str, list[str]] = {c: [] for c in self.comps}
         ins: dict[str, list[str]] = {c: [] for c in self.comps}
         for con in self.system.connections:
-            if con.start_connector not in outs[con.start_element]:
-                outs[con.start_element].append(con.start_connector)
+            if con.start_connector not in conn[con.start_element]:
+                conn[con.start_element].append(con.start_connector)
             if con.end_connector in ins[con.end_element]:
                 raise CosimError(f"connection {con}: input already connected")
             ins[con.end_element].append(con.end_connector)
+        rec_only: dict[str, list[str]] = {c: [] for c in self.comps}
         for key in record:
             comp, _, var = key.partition(".")
             if comp not in self.comps:
                 raise CosimError(f"record {key}: no component {comp!r}")
             if var not in self.comps[comp].fmu.variables:
                 raise CosimError(f"record {key}: component {comp} has no variable {var!r}")
-            if var not in outs[comp] and var not in ins[comp]:
-                outs[comp].append(var)
-        plan = {}
+            if var not in conn[comp] and var not in ins[comp] and var not in rec_only[comp]:
+                rec_only[comp].append(var)
+        ports = {}
         for name, c in self.comps.items():
-            f = c.inst._slave._functions
-            real_o = [v for v in outs[name] if c.fmu.var(v).type == "Real"]
-            int_o = [v for v in outs[name] if c.fmu.var(v).type in ("Integer", "Enumeration")]
-            other = [v for v in outs[name] if v not in real_o and v not in int_o]
-            real_i = [v for v in ins[name] if c.fmu.var(v).type == "Real"]
-            if other or len(real_i) != len(ins[name]):
-                raise CosimError(f"component {name}: only Real and Integer outputs and Real "
-                                 "inputs can be transferred or recorded")
-            plan[name] = {
-                "comp": c.inst._slave.component, "ticks": c.ticks,
-                "do_step": f["fmi2DoStep"], "get_real": f["fmi2GetReal"],
-                "set_real": f["fmi2SetReal"], "get_int": f["fmi2GetInteger"],
-                "ro": real_o, "io": int_o, "ri": real_i,
-                "ro_vr": (c_uint * len(real_o))(*[c.fmu.var(v).valueReference for v in real_o]),
-                "ro_val": (c_double * len(real_o))(),
-                "io_vr": (c_uint * len(int_o))(*[c.fmu.var(v).valueReference for v in int_o]),
-                "io_val": (c_int * len(int_o))(),
-                "ri_vr": (c_uint * len(real_i))(*[c.fmu.var(v).valueReference for v in real_i]),
-                "ri_val": (c_double * len(real_i))(),
-            }
-        # wiring: (dst input index, src name, src output index)
-        for name in plan:
-            plan[name]["wires"] = []
-        for con in self.system.connections:
-            s, d = plan[con.start_element], plan[con.end_element]
-            d["wires"].append((d["ri"].index(con.end_connector), con.start_element,
-                               s["ro"].index(con.start_connector)))
-        return plan
+            def typed(names: list[str], types: tuple[str, ...], _c: _Comp = c) -> list[str]:
+                return [v for v in names if _c.fmu.var(v).type in types]
 
-    def _loop(self, plan: dict, record: list[str], n_ticks: int, every: int,
+            real_conn, real_in = typed(conn[name], ("Real",)), typed(ins[name], ("Real",))
+            rec_real = typed(rec_only[name], ("Real",))
+            rec_int = typed(rec_only[name], ("Integer", "Enumeration"))
+            if (len(real_conn) != len(conn[name]) or len(real_in) != len(ins[name])
+                    or len(rec_real) + len(rec_int) != len(rec_only[name])):
+                raise CosimError(f"component {name}: only Real connections and Real or "
+                                 "Integer recorded variables are supported")
+            ports[name] = _Port(name, c, real_conn, real_in, rec_real, rec_int)
+        for con in self.system.connections:
+            src, dst = ports[con.start_element], ports[con.end_element]
+            dst.wires.append((dst.ri.index(con.end_connector), src.co_val,
+                              src.co.index(con.start_connector), src))
+        return ports
+
+    def _loop(self, ports: dict[str, _Port], record: list[str], n_ticks: int, every: int,
               progress: Callable[[float, float], None] | None) -> Result:
         base, t0, mode = self.base_step, self.system.start_time, self.mode
-        names = list(plan)
-        ticks = {n: plan[n]["ticks"] for n in names}
-        # new[n]: outputs after n's last doStep (they belong to the end of that step);
-        # pub[n]: what the others see under the default rule (n's output at its last step
-        # end at or before now)
-        new: dict[str, list] = {}
-        new_int: dict[str, list] = {}
-        steps = dict.fromkeys(names, 0)
-        calls = 0
+        comps = list(ports.values())
+        period = math.lcm(*(p.ticks for p in comps))
+        phases = [[p for p in comps if ph % p.ticks == 0] for ph in range(period)]
+        ecos = mode == "ecos"
+        only_finishing = mode == "libcosim"
 
-        def fetch(n: str) -> None:
-            nonlocal calls
-            p = plan[n]
-            if p["ro"]:
-                st = p["get_real"](p["comp"], p["ro_vr"], len(p["ro"]), p["ro_val"])
-                calls += 1
-                if st > _FMI_WARNING:
-                    self._raise(n, "fmi2GetReal", st)
-                new[n] = p["ro_val"][:]
-            else:
-                new[n] = []
-            if p["io"]:
-                st = p["get_int"](p["comp"], p["io_vr"], len(p["io"]), p["io_val"])
-                calls += 1
-                if st > _FMI_WARNING:
-                    self._raise(n, "fmi2GetInteger", st)
-                new_int[n] = p["io_val"][:]
-            else:
-                new_int[n] = []
-
-        def push(n: str, source: dict, only_finishing: int | None = None) -> None:
-            nonlocal calls
-            p = plan[n]
-            if not p["ri"]:
-                return
-            val = p["ri_val"]
-            for k, src, j in p["wires"]:
-                if only_finishing is None or only_finishing % ticks[src] == 0:
-                    val[k] = source[src][j]
-            st = p["set_real"](p["comp"], p["ri_vr"], len(p["ri"]), val)
-            calls += 1
-            if st > _FMI_WARNING:
-                self._raise(n, "fmi2SetReal", st, inputs=dict(zip(p["ri"], val, strict=True)))
-
-        # columns to record: (component, kind, index); kind 0 Real out, 1 Integer out, 2 input
+        # columns: a getter per recorded variable, reading the buffers
         cols = []
         for key in record:
             comp, _, var = key.partition(".")
-            p = plan[comp]
-            if var in p["ro"]:
-                cols.append((comp, 0, p["ro"].index(var)))
-            elif var in p["io"]:
-                cols.append((comp, 1, p["io"].index(var)))
-            else:  # a connected input: record what it was given
-                cols.append((comp, 2, p["ri"].index(var)))
+            p = ports[comp]
+            for names, arr in ((p.co, p.co_val), (p.rr, p.rr_val), (p.ri_, p.ri_val),
+                               (p.rn, p.rn_val)):
+                if var in names:
+                    cols.append((arr, names.index(var)))
+                    break
         n_rows = n_ticks // every + 1
         rows = np.empty((n_rows, len(cols) + 1))
         row = 0
-        pub_int: dict[str, list] = {}
 
         def sample(tick: int) -> None:
             nonlocal row
             r = rows[row]
             r[0] = t0 + tick * base
-            # each component shows the output of its last step that ended by now
-            # (ecos: of its last step)
-            for c, (comp, kind, k) in enumerate(cols):
-                done = mode == "ecos" or tick % ticks[comp] == 0
-                if kind == 0:
-                    r[c + 1] = (new if done else pub)[comp][k]
-                elif kind == 1:
-                    r[c + 1] = (new_int if done else pub_int)[comp][k]
-                else:
-                    r[c + 1] = plan[comp]["ri_val"][k]
+            for c, (arr, k) in enumerate(cols):
+                r[c + 1] = arr[k]
             row += 1
 
-        for n in names:
-            fetch(n)
-        pub = {n: new[n] for n in names}
-        pub_int.update(new_int)
-        for n in names:
-            push(n, pub)  # the inputs at t0, as propagated during initialization
+        for p in comps:  # outputs after initialization, inputs as propagated in it
+            p.fetch()
+            p.fetch_recorded()
+            p.push(None)
         sample(0)
         report_every = max(1, n_ticks // 20)
         start = _time.perf_counter()
         for tick in range(n_ticks):
-            due = [n for n in names if tick % ticks[n] == 0]
-            if tick:
-                for n in due:  # their previous step ended now: publish it
-                    pub[n] = new[n]
-                    pub_int[n] = new_int[n]
-                if mode == "default":
-                    for n in due:
-                        push(n, pub)
-                elif mode == "ecos":
-                    for n in names:
-                        push(n, new)
-                else:
-                    for n in due:
-                        push(n, new, only_finishing=tick)
+            due = phases[tick % period]
             t = t0 + tick * base
-            for n in due:
-                p = plan[n]
-                st = p["do_step"](p["comp"], c_double(t), c_double(p["ticks"] * base), 1)
-                calls += 1
-                if st > _FMI_WARNING:
-                    self._raise(n, f"fmi2DoStep(t = {t!r})", st)
-                steps[n] += 1
-                fetch(n)
-            if (tick + 1) % every == 0:
-                sample(tick + 1)
+            if not ecos:
+                if tick:
+                    for p in due:  # their previous step ended now: its outputs count now
+                        p.fetch()
+                        if (-tick) % every < p.ticks:  # shown at a record tick before the next
+                            p.fetch_recorded()
+                    if tick % every == 0:
+                        sample(tick)
+                    for p in due:
+                        p.push(tick if only_finishing else None)
+                for p in due:
+                    p.step(t, base)
+            else:
+                if tick:
+                    for p in due:
+                        p.push(None)
+                for p in due:
+                    p.step(t, base)
+                    p.fetch()  # ecos: the latest outputs, whatever time they belong to
+                    if (-(tick + 1)) % every < p.ticks:
+                        p.fetch_recorded()
+                if (tick + 1) % every == 0:
+                    sample(tick + 1)
             if progress is not None and (tick + 1) % report_every == 0:
                 progress((tick + 1) * base, n_ticks * base)
+        if not ecos:  # the last step end
+            for p in phases[n_ticks % period]:
+                p.fetch()
+                p.fetch_recorded()
+            if n_ticks % every == 0:
+                sample(n_ticks)
         wall = _time.perf_counter() - start
-        dtype = [("time", "f8")] + [(k, "i8" if c[1] == 1 else "f8")
-                                    for k, c in zip(record, cols, strict=True)]
+        int_cols = {key for key, (arr, _) in zip(record, cols, strict=True)
+                    if arr._type_ is c_int}
+        dtype = [("time", "f8")] + [(k, "i8" if k in int_cols else "f8") for k in record]
         data = np.empty(row, dtype=dtype)
         data["time"] = rows[:row, 0]
         for c, key in enumerate(record):
             data[key] = rows[:row, c + 1]
-        return Result(data, steps, wall, calls)
+        steps = {p.name: p.steps for p in comps}
+        return Result(data, steps, wall, sum(p.calls for p in comps))
 
     def _raise(self, name: str, call: str, status: int, inputs: dict | None = None) -> None:
         inst = self.comps[name].inst

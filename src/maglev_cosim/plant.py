@@ -106,6 +106,7 @@ class Plant:
         self._w = [[sum(self._gs[r][c] * self._mg[s][c] for c in range(3)) for s in range(4)]
                    for r in range(4)]
         self._lim = {1: p["gap_land"], -1: p["gap_min"]}
+        self._l_leak, self._r = p["L_leak"], p["R"]
         self._solves: dict[tuple, list[list[float]] | None] = {}
         self.reset()
 
@@ -188,11 +189,17 @@ class Plant:
         raise ModelError("Plant: contact problem has no solution (inconsistent stops)")
 
     def _candidates(self) -> tuple:
+        """Stop points on a stop and not moving away from it."""
+        z, al, be = self.q
+        vz, va, vb = self.qd
+        land, low = self._lim[1], self._lim[-1]
         out = []
-        for n in range(4):
-            for s in (1, -1):
-                if self._phi(self.q, n, s) > -_TOL_POS and self._phid(self.qd, n, s) > -_TOL_VEL:
-                    out.append((n, s))
+        for n, (_, y, x) in enumerate(self._gs):
+            g = z + y * al + x * be
+            if g - land > -_TOL_POS and vz + y * va + x * vb > -_TOL_VEL:
+                out.append((n, 1))
+            elif low - g > -_TOL_POS and -(vz + y * va + x * vb) > -_TOL_VEL:
+                out.append((n, -1))
         return tuple(out)
 
     def _free_rhs(self, q: list[float], lam: list[float]) -> tuple[list[float], list[float]]:
@@ -227,7 +234,89 @@ class Plant:
                 acc = [acc[c] - s * xi * mg[c] for c in range(3)]
         return qd, acc, dlam
 
+    def _accel_free(self, z: float, al: float, be: float, l1: float, l2: float, l3: float,
+                    l4: float) -> tuple[float, ...]:
+        """`_free_rhs` followed by `_mv`, unrolled on scalars: the hot path of free flight."""
+        u, k, xm, ym = self.u, self._k, self._xm, self._ym
+        l_leak, r = self._l_leak, self._r
+        qz, qa, qb = self._qg[0] + u[4], self._qg[1] + u[5], self._qg[2] + u[6]
+        out = []
+        for n, lam in ((0, l1), (1, l2), (2, l3), (3, l4)):
+            gap = z + ym[n] * al + xm[n] * be + u[7 + n]
+            if not gap > 0.0:
+                raise ModelError(f"Plant: gap[{n + 1}] = {gap!r} m is not positive "
+                                 f"(rail[{n + 1}] = {u[7 + n]!r} m)")
+            kn = k[n]
+            i = lam / (l_leak + 2.0 * kn / gap)
+            f = kn * i * i / (gap * gap)
+            qz -= f
+            qa -= ym[n] * f
+            qb -= xm[n] * f
+            d = u[n] - r * i
+            out.append(0.0 if (lam <= 0.0 and d < 0.0) else d)
+        m = self._minv
+        return (m[0][0] * qz + m[0][1] * qa + m[0][2] * qb,
+                m[1][0] * qz + m[1][1] * qa + m[1][2] * qb,
+                m[2][0] * qz + m[2][1] * qa + m[2][2] * qb,
+                out[0], out[1], out[2], out[3])
+
+    def _rk4_free(self, h: float) -> tuple[list[float], list[float], list[float]]:
+        """`_rk4` without contact, on scalars (same arithmetic as the general path)."""
+        z, al, be = self.q
+        vz, va, vb = self.qd
+        l1, l2, l3, l4 = self.lam
+        f = self._accel_free
+        h2 = h / 2
+        a1 = f(z, al, be, l1, l2, l3, l4)
+        zb, alb, beb = z + h2 * vz, al + h2 * va, be + h2 * vb
+        vz2, va2, vb2 = vz + h2 * a1[0], va + h2 * a1[1], vb + h2 * a1[2]
+        a2 = f(zb, alb, beb, l1 + h2 * a1[3], l2 + h2 * a1[4], l3 + h2 * a1[5],
+               l4 + h2 * a1[6])
+        zc, alc, bec = z + h2 * vz2, al + h2 * va2, be + h2 * vb2
+        vz3, va3, vb3 = vz + h2 * a2[0], va + h2 * a2[1], vb + h2 * a2[2]
+        a3 = f(zc, alc, bec, l1 + h2 * a2[3], l2 + h2 * a2[4], l3 + h2 * a2[5],
+               l4 + h2 * a2[6])
+        zd, ald, bed = z + h * vz3, al + h * va3, be + h * vb3
+        vz4, va4, vb4 = vz + h * a3[0], va + h * a3[1], vb + h * a3[2]
+        a4 = f(zd, ald, bed, l1 + h * a3[3], l2 + h * a3[4], l3 + h * a3[5], l4 + h * a3[6])
+        h6 = h / 6
+        q = [z + h6 * (vz + 2 * vz2 + 2 * vz3 + vz4), al + h6 * (va + 2 * va2 + 2 * va3 + va4),
+             be + h6 * (vb + 2 * vb2 + 2 * vb3 + vb4)]
+        v = [vz + h6 * (a1[0] + 2 * a2[0] + 2 * a3[0] + a4[0]),
+             va + h6 * (a1[1] + 2 * a2[1] + 2 * a3[1] + a4[1]),
+             vb + h6 * (a1[2] + 2 * a2[2] + 2 * a3[2] + a4[2])]
+        lam = []
+        for j, x in enumerate((l1, l2, l3, l4)):
+            x = x + h6 * (a1[3 + j] + 2 * a2[3 + j] + 2 * a3[3 + j] + a4[3 + j])
+            lam.append(x if x > 0.0 else 0.0)  # the chopper's diodes: i >= 0
+        return q, v, lam
+
+    def _rk4_pinned(self, h: float) -> tuple[list[float], list[float], list[float]]:
+        """`_rk4` while three or four stops hold the body still: only the coils move (the
+        same arithmetic as the general path, whose stages all see the same pose)."""
+        q = self.q
+        l1, l2, l3, l4 = self.lam
+        f = self._accel_free
+        h2 = h / 2
+        a1 = f(q[0], q[1], q[2], l1, l2, l3, l4)
+        a2 = f(q[0], q[1], q[2], l1 + h2 * a1[3], l2 + h2 * a1[4], l3 + h2 * a1[5],
+               l4 + h2 * a1[6])
+        a3 = f(q[0], q[1], q[2], l1 + h2 * a2[3], l2 + h2 * a2[4], l3 + h2 * a2[5],
+               l4 + h2 * a2[6])
+        a4 = f(q[0], q[1], q[2], l1 + h * a3[3], l2 + h * a3[4], l3 + h * a3[5],
+               l4 + h * a3[6])
+        h6 = h / 6
+        lam = []
+        for j, x in enumerate((l1, l2, l3, l4)):
+            x = x + h6 * (a1[3 + j] + 2 * a2[3 + j] + 2 * a3[3 + j] + a4[3 + j])
+            lam.append(x if x > 0.0 else 0.0)
+        return list(q), [0.0, 0.0, 0.0], lam
+
     def _rk4(self, h: float, active: tuple) -> tuple[list[float], list[float], list[float]]:
+        if not active:
+            return self._rk4_free(h)
+        if len({n for n, _ in active}) >= 3 and self.qd == [0.0, 0.0, 0.0]:
+            return self._rk4_pinned(h)
         q0, v0, l0 = self.q, self.qd, self.lam
 
         def add(x: list[float], d: list[float], c: float) -> list[float]:
@@ -301,8 +390,16 @@ class Plant:
             self.qd = [self.qd[c] - s * xi * mg[c] for c in range(3)]
 
     def _max_penetration(self, q: list[float], active: tuple) -> float:
-        return max(self._phi(q, n, s) for n in range(4) for s in (1, -1)
-                   if (n, s) not in active)
+        z, al, be = q
+        land, low = self._lim[1], self._lim[-1]
+        worst = -math.inf
+        for n, (_, y, x) in enumerate(self._gs):
+            g = z + y * al + x * be
+            if (n, 1) not in active and g - land > worst:
+                worst = g - land
+            if (n, -1) not in active and low - g > worst:
+                worst = low - g
+        return worst
 
     def _substep(self, h: float) -> None:
         remaining = h
