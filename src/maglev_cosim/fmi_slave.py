@@ -115,7 +115,10 @@ class BlockSlave(Fmi2Slave):
                     out.append(self._steps)
                 else:
                     y = self._y
-                    out.append(y[k] if y is not None else self._output(k))
+                    v = y[k] if y is not None else self._output(k)
+                    if typ == "Integer":  # PythonFMU cannot turn NaN into an int
+                        v = int(v) if v == v else 0
+                    out.append(v)
             elif where == 1:
                 out.append(self._u[k])
             else:
