@@ -196,3 +196,20 @@ def test_unknown_component_and_mode(system_ssp):
         Simulation(system_ssp, step_sizes={"Plnat": 1e-4})
     with pytest.raises(CosimError, match="transfer mode 'gauss'"):
         Simulation(system_ssp, mode="gauss")
+
+
+def test_a_failing_run_frees_every_fmu(system_ssp):
+    sim = Simulation(system_ssp, parameters={"CurrentLoop.Kp": -1.0})
+    with pytest.raises(CosimError, match=r"CurrentLoop.*Kp = -1.0"):
+        sim.run(stop_time=0.01)
+    assert all(c.inst is None for c in sim.comps.values())
+    # and the process can go on with new instances of the same FMUs
+    r = Simulation(system_ssp).run(stop_time=0.01, record=["Plant.z"])
+    assert r["Plant.z"][-1] == P["gap_land"]
+
+
+def test_progress_is_reported(system_ssp):
+    seen = []
+    Simulation(system_ssp).run(stop_time=0.02, record=["Plant.z"],
+                               progress=lambda t, stop: seen.append((t, stop)))
+    assert len(seen) == 20 and seen[-1] == pytest.approx((0.02, 0.02))
