@@ -13,8 +13,10 @@ from __future__ import annotations
 import hashlib
 import re
 import shutil
+import subprocess
 import sys
 import tempfile
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,7 +31,7 @@ class FmuSpec:
     modules: tuple[str, ...]  # library modules bundled
 
 
-_COMMON = ("params", "design", "interface", "fmi_slave")
+_COMMON = ("params", "design", "interface", "units", "model_description", "fmi_slave")
 
 FMUS = (
     FmuSpec("Plant", "plant", "plant_fmu.py", _COMMON + ("plant",)),
@@ -42,17 +44,17 @@ FMUS = (
 
 # PythonFMU 0.7.0 re-executes the entry module at every instantiation and then drops one
 # reference too many to the module's globals dict (a Py_DECREF of the borrowed result of
-# PyModule_GetDict), so the second instance of an FMU in a process crashes.  Holding one
-# more reference per execution keeps the count balanced.
-_KEEPALIVE = """
+# PyModule_GetDict), so the second instance of an FMU in a process crashes.  The entry
+# module therefore adds one reference per execution, to a list in the bundled package.
+# It is kept to two statements: PythonFMU also keeps each compiled copy of it.
+_ENTRY = """from {pkg}.fmu_entry import {cls}  # noqa: F401
+__import__("{pkg}.fmu_entry").fmu_entry.GLOBALS_REFS.append(globals())
+"""
+_ENTRY_FOOTER = """
 
-# --- added by build_fmus.py: balances PythonFMU 0.7.0's extra Py_DECREF of this
+# build_fmus.py: references that balance PythonFMU 0.7.0's extra Py_DECREF of the entry
 # module's globals at every instantiation (see maglev_cosim/build.py)
-try:
-    _PYTHONFMU_GLOBALS_REFS
-except NameError:
-    _PYTHONFMU_GLOBALS_REFS = []
-_PYTHONFMU_GLOBALS_REFS.append(globals())
+GLOBALS_REFS: list = []
 """
 
 
@@ -62,7 +64,7 @@ def private_name(spec: FmuSpec, fmus_root: Path) -> str:
     for m in spec.modules:
         h.update((LIBRARY / f"{m}.py").read_bytes())
     h.update((fmus_root / spec.folder / spec.script).read_bytes())
-    h.update(_KEEPALIVE.encode())
+    h.update((_ENTRY + _ENTRY_FOOTER).encode())
     return f"ems_{spec.folder}_{h.hexdigest()[:10]}"
 
 
@@ -79,9 +81,12 @@ def build_fmu(spec: FmuSpec, fmus_root: Path, out_dir: Path) -> Path:
         for m in spec.modules:
             shutil.copy2(LIBRARY / f"{m}.py", lib / f"{m}.py")
         code = (src_dir / spec.script).read_text()
-        code = re.sub(r"\bmaglev_cosim\b", pkg, code) + _KEEPALIVE
+        (lib / "fmu_entry.py").write_text(re.sub(r"\bmaglev_cosim\b", pkg, code)
+                                          + _ENTRY_FOOTER)
+        # PythonFMU executes the entry module again at every instantiation: let that be a
+        # cached import, not a new class each time (which it would keep: memory per instance)
         script = stage / f"{Path(spec.script).stem}_{pkg.rsplit('_', 1)[1]}.py"
-        script.write_text(code)
+        script.write_text(_ENTRY.format(pkg=pkg, cls=spec.name))
         docs = None
         if (src_dir / "readme.md").exists():  # the FMU's documentation/: the readme only
             docs = stage / "documentation"
@@ -100,7 +105,56 @@ def build_fmu(spec: FmuSpec, fmus_root: Path, out_dir: Path) -> Path:
             for name in [m for m in sys.modules
                          if m == script.stem or m == pkg or m.startswith(pkg + ".")]:
                 del sys.modules[name]
+    _install_shim(Path(built), spec.name)
     return Path(built)
+
+
+def compile_shim(dest: Path) -> Path:
+    """Compile native/fmu_shim.c for this machine's Python (see the file for why)."""
+    import sysconfig
+
+    import fmpy
+
+    gcc = shutil.which("gcc") or shutil.which("cc")
+    if gcc is None:
+        raise BuildError("no C compiler (gcc) found: it builds the FMUs' native entry points")
+    cfg = sysconfig.get_config_var
+    if not cfg("Py_ENABLE_SHARED"):
+        raise BuildError("this Python has no shared libpython; the FMUs need one to run in "
+                         "hosts that are not Python processes")
+    libpython = str(Path(cfg("LIBDIR")) / cfg("INSTSONAME"))
+    cmd = [gcc, "-shared", "-fPIC", "-O2", "-Wall", "-Wextra", "-Werror",
+           f"-I{Path(fmpy.__file__).parent / 'c-code'}", f"-I{sysconfig.get_paths()['include']}",
+           f'-DSHIM_LIBPYTHON="{libpython}"', f'-DSHIM_LIBPYTHON_SONAME="{cfg("INSTSONAME")}"',
+           f'-DSHIM_PYTHON_DIR="python{cfg("VERSION")}"',
+           str(LIBRARY / "native" / "fmu_shim.c"), "-o", str(dest), "-ldl", "-lpthread"]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise BuildError(f"compiling the FMU shim failed:\n{proc.stderr}")
+    return dest
+
+
+def _install_shim(fmu: Path, model: str) -> None:
+    """Put the shim in front of PythonFMU's library: binaries/linux64/<model>.so is the
+    shim, PythonFMU's library becomes binaries/linux64/pythonfmu-export.so."""
+    ours = f"binaries/linux64/{model}.so"
+    with tempfile.TemporaryDirectory() as tmp:
+        shim = compile_shim(Path(tmp) / "shim.so")
+        rebuilt = Path(tmp) / fmu.name
+        with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(rebuilt, "w",
+                                                           zipfile.ZIP_DEFLATED) as zout:
+            for item in zin.infolist():
+                data = zin.read(item.filename)
+                if item.filename == ours:
+                    zout.writestr("binaries/linux64/pythonfmu-export.so", data)
+                    zout.write(shim, ours)
+                else:
+                    zout.writestr(item, data)
+        shutil.move(rebuilt, fmu)
+
+
+class BuildError(RuntimeError):
+    """The FMUs cannot be built here: says what is missing."""
 
 
 def build_all(fmus_root: Path, out_dir: Path) -> list[Path]:

@@ -11,16 +11,20 @@ from then on.
 from __future__ import annotations
 
 import math
+import sys
 import traceback
+import uuid
 
 from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Slave, Fmi2Variability
 from pythonfmu.enums import Fmi2Status
 from pythonfmu.variables import Integer, Real
 
+from . import model_description
 from .interface import PARAMETER, BlockInterface, Variable
 from .params import ModelError, ParameterError
 
 _TIME_TOL = 1e-9  # relative tolerance on the communication point
+RESET_VR = 0x7FFFFFFF  # not a variable: an fmi2SetInteger on it resets the instance (shim)
 
 
 class BlockSlave(Fmi2Slave):
@@ -31,19 +35,22 @@ class BlockSlave(Fmi2Slave):
 
     def __init__(self, **kwargs: object) -> None:
         super().__init__(**kwargs)
+        # PythonFMU puts the resources folder in front of sys.path at every instantiation
+        # and never takes it out: keep one entry
+        res = kwargs.get("resources")
+        if res is not None and sys.path.count(res) > 1:
+            first = sys.path.index(res)
+            sys.path[:] = sys.path[:first + 1] + [p for p in sys.path[first + 1:] if p != res]
         itf = self.interface
+        # the same GUID for the same build (the private package name carries its hash)
+        self.guid = uuid.uuid5(uuid.NAMESPACE_URL, f"maglev-cosim:{type(self).__module__}")
         self.description = itf.description
         self.default_experiment = DefaultExperiment(start_time=0.0,
                                                     step_size=itf.default_step)
-        self._params = itf.default_parameters()
-        self._u = [v.start for v in itf.inputs]
         self._in_index = {v.name: k for k, v in enumerate(itf.inputs)}
         self._out_index = {v.name: k for k, v in enumerate(itf.outputs)}
-        self._model = None
-        self._initialized = False
-        self._failed: str | None = None
-        self._time = 0.0
-        self._steps = 0
+        self._u: list[float] = []
+        self._reset_in_place()
         self._steps_k = self._out_index.get("steps")
         self._y: list | None = None  # outputs cached until an input, parameter or step
         for var in itf.variables:
@@ -81,16 +88,23 @@ class BlockSlave(Fmi2Slave):
             nested=False)
 
     def to_xml(self, model_options: dict[str, str] | None = None) -> object:
-        """PythonFMU's model description, with start values written exactly (it rounds to
-        16 digits, so a master applying them would change the parameters slightly)."""
-        root = super().to_xml(model_options or {})
-        for sv in root.find("ModelVariables"):
-            typ = sv[0]
-            if typ.get("start") is not None:
-                var = self.interface[sv.get("name")]
-                typ.set("start", repr(int(var.start)) if var.type == "Integer"
-                        else repr(float(var.start)))
-        return root
+        """The model description, from the declaration (see model_description.py)."""
+        from pythonfmu import __version__ as pythonfmu_version
+
+        return model_description.build(self.interface, str(self.guid),
+                                       f"maglev-cosim with PythonFMU {pythonfmu_version}")
+
+    def _reset_in_place(self) -> None:
+        """Back to the state right after instantiation (start values, no model)."""
+        itf = self.interface
+        self._params = itf.default_parameters()
+        self._u[:] = [v.start for v in itf.inputs]  # the same list: the model holds it
+        self._model = None
+        self._initialized = False
+        self._failed: str | None = None
+        self._time = 0.0
+        self._steps = 0
+        self._y = None
 
     # PythonFMU calls these with lists of value references (the variables were registered
     # in declaration order, so a value reference is the declaration index).
@@ -134,12 +148,22 @@ class BlockSlave(Fmi2Slave):
     def _set(self, vrs: list[int], values: list, typ: str) -> None:
         lut, n = self._lut, len(self._lut)
         for vr, value in zip(vrs, values, strict=False):
+            if vr == RESET_VR and typ == "Integer":
+                # the native shim's fmi2Reset (and the reuse of a freed instance): in place,
+                # because PythonFMU's own reset leaks a little memory every time
+                self._reset_in_place()
+                self.log_queue.clear()
+                continue
             if not 0 <= vr < n or lut[vr][2].type != typ:
                 self._fail(ModelError(f"{self.interface.name}: value reference {vr} is not "
                                       f"a {typ} variable"))
                 continue
             where, k, var = lut[vr]
             if where == 1:
+                if not math.isfinite(value):  # refused, and the old value stays
+                    self._fail(ModelError(f"{self.interface.name}: input {var.name} = "
+                                          f"{value!r} is not finite"))
+                    continue
                 self._u[k] = float(value)
                 self._y = None
             elif where == 0:
@@ -200,7 +224,8 @@ class BlockSlave(Fmi2Slave):
             msg = f"{self.interface.name}: internal error: {exc!r}\n{traceback.format_exc()}"
         if self._failed is None:
             self._failed = msg
-        self.log(msg, Fmi2Status.error)
+        # PythonFMU hands the text to the logger as a printf format
+        self.log(msg.replace("%", "%%"), Fmi2Status.error)
 
     # ------------------------------------------------------------ lifecycle
     def setup_experiment(self, start_time: float, stop_time: float | None = None,

@@ -8,6 +8,7 @@ instance, and the FMU's log messages are kept so the error can quote them.
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Iterable, Mapping
 from ctypes import byref
 from pathlib import Path
@@ -23,11 +24,17 @@ from fmpy.fmi2 import (
 from fmpy.logging import addLoggerProxy
 from fmpy.model_description import ModelDescription
 
-_KEEP_LOADED: list = []
-
 
 class FmuError(RuntimeError):
-    """An FMU refused a call or a value: names the instance, the variable and the value."""
+    """An FMU refused a call or a value: names the instance, the variable and the value.
+    `status` is the FMI status the FMU returned, where there was one."""
+
+    def __init__(self, message: str, status: int | None = None) -> None:
+        super().__init__(message)
+        if status is None and isinstance(message, str):
+            m = re.search(r"failed with status (\d)", message)
+            status = int(m.group(1)) if m else None
+        self.status = status
 
 
 class Fmu:
@@ -60,8 +67,22 @@ class Fmu:
         return Instance(self, instance_name, logging)
 
 
+def _log(env: object, instance: bytes, status: int, category: bytes, message: bytes) -> None:
+    inst = _INSTANCES.get(env or 0)
+    if inst is not None:
+        inst.messages.append(message.decode(errors="replace"))
+        inst.statuses.append(status)
+
+
+_INSTANCES: dict[int, Instance] = {}
+_NEXT_KEY = 0
+_LOGGER = fmi2CallbackLoggerTYPE(_log)
+_CALLOC = fmi2CallbackAllocateMemoryTYPE(calloc)
+_FREE = fmi2CallbackFreeMemoryTYPE(free)
+
+
 class Instance:
-    """One FMU instance.  Never reused after `free` (FMPy unloads the library)."""
+    """One FMU instance.  Never reused after `free`."""
 
     def __init__(self, fmu: Fmu, name: str, logging: bool = False) -> None:
         self.fmu, self.name = fmu, name
@@ -70,19 +91,28 @@ class Instance:
                                 modelIdentifier=fmu.md.coSimulation.modelIdentifier,
                                 instanceName=name)
         self._freed = False
-
-        def logger(component: object, instance: bytes, status: int, category: bytes,
-                   message: bytes) -> None:
-            self.messages.append(message.decode(errors="replace"))
-
-        # keep the ctypes objects alive as long as the instance
+        self.failed = False
+        self.statuses: list[int] = []
+        # FMPy's native logger proxy keeps one Python logger for the whole process, so
+        # every instance gets the same one and messages find their instance through the
+        # componentEnvironment pointer
+        global _NEXT_KEY
+        _NEXT_KEY += 1
+        self._key = _NEXT_KEY
+        _INSTANCES[self._key] = self
         self._callbacks = fmi2CallbackFunctions()
-        self._callbacks.logger = fmi2CallbackLoggerTYPE(logger)
-        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self._callbacks.logger = _LOGGER
+        self._callbacks.allocateMemory = _CALLOC
+        self._callbacks.freeMemory = _FREE
+        self._callbacks.componentEnvironment = self._key
         addLoggerProxy(byref(self._callbacks))
         self._slave.instantiate(callbacks=self._callbacks, loggingOn=logging)
         self.time = 0.0
+
+    @property
+    def slave(self) -> FMU2Slave:
+        """FMPy's object, for calls this class does not wrap."""
+        return self._slave
 
     # ------------------------------------------------------------ by name
     def refs(self, names: Iterable[str]) -> tuple[list[int], list[str]]:
@@ -108,16 +138,25 @@ class Instance:
     def get(self, names: Iterable[str]) -> list[float]:
         out = []
         for name in names:
-            v = self.fmu.var(name)
-            if v.type == "Real":
-                out.append(self._slave.getReal([v.valueReference])[0])
-            elif v.type in ("Integer", "Enumeration"):
-                out.append(self._slave.getInteger([v.valueReference])[0])
-            elif v.type == "Boolean":
-                out.append(self._slave.getBoolean([v.valueReference])[0])
-            else:
-                out.append(self._slave.getString([v.valueReference])[0])
+            try:
+                out.append(self._get_one(name))
+            except FmuError:
+                raise
+            except Exception as exc:
+                raise FmuError(f"{self.name}: getting {name} failed: {exc}"
+                               f"{self._log_tail()}") from exc
         return out
+
+    def _get_one(self, name: str) -> float | int | bool | str:
+        v = self.fmu.var(name)
+        vr = [v.valueReference]
+        if v.type == "Real":
+            return self._slave.getReal(vr)[0]
+        if v.type in ("Integer", "Enumeration"):
+            return self._slave.getInteger(vr)[0]
+        if v.type == "Boolean":
+            return self._slave.getBoolean(vr)[0]
+        return self._slave.getString(vr)[0]
 
     # ---------------------------------------------------------- lifecycle
     def setup(self, start_time: float = 0.0, start_values: Mapping[str, float] | None = None,
@@ -145,7 +184,12 @@ class Instance:
         self.time = t + dt
 
     def _log_tail(self) -> str:
-        return ("; the FMU said: " + " | ".join(self.messages[-3:])) if self.messages else ""
+        """The FMU's last warnings and errors (its last messages if it gave none), for an
+        error message; the instance counts as failed from then on (no fmi2Terminate)."""
+        self.failed = True
+        bad = [m for m, st in zip(self.messages, self.statuses, strict=True) if st >= 1]
+        tail = (bad or self.messages)[-3:]
+        return ("; the FMU said: " + " | ".join(tail)) if tail else ""
 
     def free(self) -> None:
         """Terminate and free the instance; the FMU's library stays loaded.
@@ -158,11 +202,13 @@ class Instance:
         if self._freed:
             return
         self._freed = True
+        _INSTANCES.pop(self._key, None)
         try:
-            self._slave.fmi2Terminate(self._slave.component)
+            if not self.failed:  # after an error only fmi2FreeInstance is allowed
+                self._slave.fmi2Terminate(self._slave.component)
         finally:
+            # no freeLibrary: ctypes never unloads a library by itself
             self._slave.fmi2FreeInstance(self._slave.component)
-            _KEEP_LOADED.append(self._slave.dll)
 
 
 def finite(values: Iterable[float]) -> bool:

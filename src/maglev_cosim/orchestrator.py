@@ -359,9 +359,14 @@ class Simulation:
                 src, dst = self.comps[con.start_element], self.comps[con.end_element]
                 try:
                     value = src.inst.get([con.start_connector])[0]
+                except FmuError as exc:
+                    raise CosimError(f"component {src.name}: initial value of "
+                                     f"{con.start_connector}: {exc}") from None
+                try:
                     dst.inst.set({con.end_connector: value})
                 except FmuError as exc:
-                    raise CosimError(f"connection {con}: initial value: {exc}") from None
+                    raise CosimError(f"component {dst.name}: initial value of "
+                                     f"{con.end_connector} = {value!r}: {exc}") from None
         for name, c in self.comps.items():
             try:
                 c.inst._slave.exitInitializationMode()

@@ -1,0 +1,418 @@
+"""The FMUs as any FMI tool sees them: model descriptions, a C host, lifecycle, bad input."""
+
+import math
+import os
+import random
+import re
+import shutil
+import subprocess
+import sys
+import textwrap
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
+
+import pytest
+from fmpy import extract
+from fmpy.validation import validate_fmu
+
+from maglev_cosim import units
+from maglev_cosim.fmu import Fmu, FmuError
+from maglev_cosim.interface import BLOCKS
+from maglev_cosim.orchestrator import CosimError, Simulation
+
+HERE = Path(__file__).resolve().parent
+BLOCK_NAMES = list(BLOCKS)
+
+
+def md(fmu_dir, block):
+    with zipfile.ZipFile(fmu_dir / f"{block}.fmu") as z:
+        return ET.fromstring(z.read("modelDescription.xml"))
+
+
+# ------------------------------------------------------------ model descriptions
+@pytest.mark.parametrize("block", BLOCK_NAMES)
+def test_validate_fmu_finds_nothing(fmu_dir, block):
+    assert validate_fmu(str(fmu_dir / f"{block}.fmu")) == []
+
+
+@pytest.mark.parametrize("block", BLOCK_NAMES)
+def test_units_descriptions_ranges_and_structure(fmu_dir, block):
+    root = md(fmu_dir, block)
+    defs = {u.get("name"): u.find("BaseUnit").attrib for u in root.find("UnitDefinitions")}
+    for name, base in defs.items():
+        assert {k: int(v) for k, v in base.items()} == units.base_units(name)
+    svs = root.find("ModelVariables").findall("ScalarVariable")
+    for sv, v in zip(svs, BLOCKS[block].variables, strict=True):
+        assert sv.get("description")
+        typ = sv[0]
+        if typ.tag == "Real":
+            assert typ.get("unit") == v.unit and v.unit in defs
+            if v.min is not None:
+                assert float(typ.get("min")) == v.min
+            if v.max is not None:
+                assert float(typ.get("max")) == v.max
+    ms = root.find("ModelStructure")
+    outputs = [int(u.get("index")) for u in ms.find("Outputs")]
+    initial = [int(u.get("index")) for u in ms.find("InitialUnknowns")]
+    declared = [k + 1 for k, v in enumerate(BLOCKS[block].variables) if v.causality == "output"]
+    assert outputs == declared and initial == declared
+    for u in ms.find("Outputs"):
+        assert u.get("dependencies") is not None  # "" = no direct feedthrough
+    cs = root.find("CoSimulation").attrib
+    assert cs["canGetAndSetFMUstate"] == "true" and cs["canSerializeFMUstate"] == "true"
+    de = root.find("DefaultExperiment")
+    assert float(de.get("stepSize")) == BLOCKS[block].default_step
+    assert md(fmu_dir, "Plant").find(".//ScalarVariable[@name='M']/Real").get("min") == "0.0"
+
+
+WARMUP = {
+    "Plant": ({"z0": 8e-3}, {"v[1]": 40.0, "v[2]": 30.0, "v[3]": 35.0, "v[4]": 25.0}),
+    "Controller": ({}, {f"gap[{n}]": 6e-3 + n * 1e-5 for n in range(1, 5)}),
+    "CurrentLoop": ({}, {**{f"i_ref[{n}]": 3.0 + n for n in range(1, 5)},
+                         **{f"i[{n}]": 2.8 + n for n in range(1, 5)}}),
+}
+
+
+@pytest.mark.parametrize("block", BLOCK_NAMES)
+def test_declared_dependencies_are_what_the_code_does(fmu_dir, block):
+    """Change each input alone, read every output without a doStep: exactly the outputs
+    declared to depend on it change."""
+    itf = BLOCKS[block]
+    start, inputs = WARMUP[block]
+    inst = Fmu(fmu_dir / f"{block}.fmu").instantiate("deps")
+    outs = [v.name for v in itf.outputs]
+    try:
+        inst.setup(start_values=start, inputs=inputs)
+        dt = itf.default_step
+        for k in range(20):  # some state: currents flowing, samples taken
+            inst.step(k * dt, dt)
+        base = inst.get(outs)
+        for v in itf.inputs:
+            old = inst.get([v.name])[0]
+            inst.set({v.name: old + (1e-4 if v.unit == "m" else 0.37)})
+            after = inst.get(outs)
+            changed = {o for o, a, b in zip(outs, base, after, strict=True) if a != b}
+            expected = {o.name for o in itf.outputs if v.name in o.depends}
+            assert changed == expected, v.name
+            inst.set({v.name: old})
+            assert inst.get(outs) == base
+    finally:
+        inst.free()
+
+
+# ------------------------------------------------------------------- C host
+@pytest.fixture(scope="module")
+def c_host(tmp_path_factory):
+    gcc = shutil.which("gcc")
+    if gcc is None:
+        pytest.skip("gcc is needed for the C host")
+    import fmpy
+
+    exe = tmp_path_factory.mktemp("chost") / "fmu_host"
+    include = Path(fmpy.__file__).parent / "c-code"
+    subprocess.run([gcc, "-O2", "-Wall", "-Wextra", "-Werror", f"-I{include}",
+                    str(HERE / "chost" / "fmu_host.c"), "-o", str(exe), "-ldl"], check=True)
+    return exe
+
+
+def clean_env():
+    """No LD_PRELOAD, no Python variables, a PATH whose python3 is not the build's."""
+    return {"PATH": "/usr/bin:/bin", "HOME": os.environ.get("HOME", "/tmp")}
+
+
+def host_script(block, n_steps, seed, instances=1):
+    itf = BLOCKS[block]
+    vr = {v.name: k for k, v in enumerate(itf.variables)}
+    start, _ = WARMUP[block]
+    rnd = random.Random(seed)
+    lines = [f"N {instances}"] + [f"P {vr[k]} {v!r}" for k, v in start.items()] + ["I"]
+    lines.append("O " + " ".join(str(vr[v.name]) for v in itf.outputs if v.type == "Real"))
+    seq = []
+    dt = itf.default_step
+    for k in range(n_steps):
+        u = {}
+        for v in itf.inputs:
+            if block == "Plant" and v.name.startswith("v["):
+                u[v.name] = rnd.uniform(0.0, 60.0)
+            elif block == "Controller" and v.name.startswith("gap["):
+                u[v.name] = 6e-3 + rnd.uniform(-1e-4, 1e-4)
+            elif block == "CurrentLoop":
+                u[v.name] = rnd.uniform(0.0, 15.0)
+        seq.append(u)
+        lines += [f"R {vr[n]} {x!r}" for n, x in u.items()]
+        lines.append(f"S {k * dt!r} {dt!r}")
+    return "\n".join(lines) + "\n", start, seq
+
+
+def python_run(fmu_path, block, start, seq):
+    itf = BLOCKS[block]
+    outs = [v.name for v in itf.outputs if v.type == "Real"]
+    inst = Fmu(fmu_path).instantiate("py")
+    rows = []
+    try:
+        inst.setup(start_values=start)
+        dt = itf.default_step
+        for k, u in enumerate(seq):
+            inst.set(u)
+            inst.step(k * dt, dt)
+            rows.append(inst.get(outs))
+    finally:
+        inst.free()
+    return rows
+
+
+@pytest.mark.parametrize("block", BLOCK_NAMES)
+def test_c_host_runs_each_fmu_like_python(fmu_dir, c_host, tmp_path, block):
+    fmu_path = fmu_dir / f"{block}.fmu"
+    unzip = extract(str(fmu_path), str(tmp_path / "fmu"))
+    guid = md(fmu_dir, block).get("guid")
+    text, start, seq = host_script(block, 300, seed=11, instances=2)
+    script = tmp_path / "script.txt"
+    script.write_text(text)
+    proc = subprocess.run([str(c_host), unzip, block, guid, str(script)], env=clean_env(),
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    rows = {0: [], 1: []}
+    for line in proc.stdout.splitlines():
+        if line[:1].isdigit():
+            k, *vals = line.split()
+            rows[int(k)].append([float(x) for x in vals[1:]])
+    want = python_run(fmu_path, block, start, seq)
+    assert len(rows[0]) == len(want) == 300
+    for got in (rows[0], rows[1]):  # two instances in the C process, independent
+        for a, b in zip(got, want, strict=True):
+            assert max(abs(x - y) for x, y in zip(a, b, strict=True)) <= 1e-12
+
+
+def test_c_host_sees_fmi2error_and_the_message(fmu_dir, c_host, tmp_path):
+    unzip = extract(str(fmu_dir / "Plant.fmu"), str(tmp_path / "fmu"))
+    guid = md(fmu_dir, "Plant").get("guid")
+    vr = {v.name: k for k, v in enumerate(BLOCKS["Plant"].variables)}
+    script = tmp_path / "s.txt"
+    script.write_text(f"P {vr['M']} -3.0\nI\nO {vr['z']}\nS 0.0 5e-05\n")
+    proc = subprocess.run([str(c_host), unzip, "Plant", guid, str(script)], env=clean_env(),
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 1
+    assert "status setReal 3" in proc.stdout
+    assert "M = -3.0 must be > 0.0 kg" in proc.stdout
+
+
+# ---------------------------------------------------------------- lifecycle
+def run_steps(inst, block, n, start_time=0.0):
+    dt = BLOCKS[block].default_step
+    outs = [v.name for v in BLOCKS[block].outputs]
+    rows = []
+    for k in range(n):
+        inst.step(start_time + k * dt, dt)
+        rows.append(inst.get(outs))
+    return rows
+
+
+@pytest.mark.parametrize("block", BLOCK_NAMES)
+def test_two_instances_are_independent(fmu_dir, block):
+    fmu = Fmu(fmu_dir / f"{block}.fmu")
+    start, inputs = WARMUP[block]
+    a, b = fmu.instantiate("a"), fmu.instantiate("b")
+    try:
+        a.setup(start_values=start, inputs=inputs)
+        other = {k: v * 1.1 for k, v in inputs.items()}
+        b.setup(start_values=start, inputs=other)
+        ra, rb = [], []
+        for k in range(40):  # interleaved
+            ra += run_steps(a, block, 1, k * BLOCKS[block].default_step)
+            rb += run_steps(b, block, 1, k * BLOCKS[block].default_step)
+    finally:
+        a.free()
+        b.free()
+    solo = fmu.instantiate("solo")
+    try:
+        solo.setup(start_values=start, inputs=inputs)
+        assert run_steps(solo, block, 40) == ra
+    finally:
+        solo.free()
+    assert ra != rb
+
+
+@pytest.mark.parametrize("block", BLOCK_NAMES)
+def test_reset_then_rerun_is_bit_identical(fmu_dir, block):
+    start, inputs = WARMUP[block]
+    inst = Fmu(fmu_dir / f"{block}.fmu").instantiate("r")
+    try:
+        inst.setup(start_values=start, inputs=inputs)
+        first = run_steps(inst, block, 60)
+        inst.slave.reset()
+        inst.setup(start_values=start, inputs=inputs)
+        assert run_steps(inst, block, 60) == first
+    finally:
+        inst.free()
+
+
+@pytest.mark.parametrize("block", BLOCK_NAMES)
+def test_fmu_state_restore_and_serialization_reproduce_the_run(fmu_dir, block):
+    start, inputs = WARMUP[block]
+    dt = BLOCKS[block].default_step
+    inst = Fmu(fmu_dir / f"{block}.fmu").instantiate("s")
+    try:
+        inst.setup(start_values=start, inputs=inputs)
+        run_steps(inst, block, 37)  # mid-sample for the controller
+        state = inst.slave.getFMUstate()
+        blob = inst.slave.serializeFMUstate(state)
+        after = run_steps(inst, block, 50, 37 * dt)
+        inst.slave.setFMUstate(state)
+        assert run_steps(inst, block, 50, 37 * dt) == after
+        restored = inst.slave.deSerializeFMUstate(blob)
+        inst.slave.setFMUstate(restored)
+        assert run_steps(inst, block, 50, 37 * dt) == after
+        inst.slave.freeFMUstate(state)
+        inst.slave.freeFMUstate(restored)
+    finally:
+        inst.free()
+
+
+MEMORY_SCRIPT = textwrap.dedent("""
+    import ctypes, pathlib, sys
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave, defaultCallbacks
+    path, name = sys.argv[1], sys.argv[2]
+    d = extract(path)
+    md = read_model_description(path)
+    f = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=name)._functions
+    res = pathlib.Path(d, "resources").as_uri().encode()
+    def rss():
+        for line in open("/proc/self/status"):
+            if line.startswith("VmRSS"):
+                return int(line.split()[1])
+    def cycle():
+        c = f["fmi2Instantiate"](b"m", 1, md.guid.encode(), res, ctypes.byref(defaultCallbacks),
+                                 0, 0)
+        assert c
+        f["fmi2SetupExperiment"](c, 0, 0.0, 0.0, 0, 0.0)
+        f["fmi2EnterInitializationMode"](c)
+        f["fmi2ExitInitializationMode"](c)
+        assert f["fmi2DoStep"](c, 0.0, 5e-5, 1) == 0
+        f["fmi2Terminate"](c)
+        f["fmi2FreeInstance"](c)
+    for _ in range(100):
+        cycle()
+    r0 = rss()
+    for _ in range(500):
+        cycle()
+    print((rss() - r0) / 500)
+""")
+
+
+@pytest.mark.parametrize("block", BLOCK_NAMES)
+def test_500_instantiations_grow_memory_by_under_1kb_each(fmu_dir, block):
+    proc = subprocess.run([sys.executable, "-c", MEMORY_SCRIPT, str(fmu_dir / f"{block}.fmu"),
+                           block], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    growth_kb = float(proc.stdout.split()[-1])
+    print(f"{block}: {growth_kb:.3f} kB per instantiate/free cycle")
+    assert growth_kb <= 1.0
+
+
+EXIT_SCRIPT = textwrap.dedent("""
+    import sys
+    from maglev_cosim.fmu import Fmu
+    for name in ("Plant", "Controller", "CurrentLoop"):
+        for k in range(2):
+            inst = Fmu(f"{sys.argv[1]}/{name}.fmu").instantiate(f"{name}{k}")
+            inst.setup()
+            for j in range(20):
+                inst.step(j * 5e-5, 5e-5)
+            inst.free()
+    print("ok")
+""")
+
+
+def test_processes_that_load_run_and_free_the_fmus_exit_cleanly(fmu_dir):
+    for run in range(50):
+        proc = subprocess.run([sys.executable, "-c", EXIT_SCRIPT, str(fmu_dir)],
+                              capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 0 and proc.stdout.strip() == "ok", (run, proc.stderr)
+        assert "corrupted" not in proc.stderr and "double free" not in proc.stderr
+
+
+# ---------------------------------------------------------------- bad input
+def refused(fmu_dir, block, start=None, inputs=None, steps=((0.0, None),), match=""):
+    """Run until a call fails; return (status, message); the test process survives."""
+    inst = Fmu(fmu_dir / f"{block}.fmu").instantiate("bad", logging=True)
+    try:
+        with pytest.raises(FmuError) as err:
+            inst.setup(start_values=start or {})
+            inst.set(inputs or {})
+            for t, dt in steps:
+                inst.step(t, dt if dt is not None else BLOCKS[block].default_step)
+        assert re.search(match, " ".join(inst.messages)), inst.messages
+        return err.value.status
+    finally:
+        inst.free()
+
+
+
+
+
+@pytest.mark.parametrize("block, name, value, match", [
+    ("Plant", "M", 0.0, r"Plant: M = 0.0 must be > 0.0 kg"),
+    ("Plant", "M", -200.0, r"Plant: M = -200.0 must be > 0.0 kg"),
+    ("Plant", "A", 0.0, r"Plant: A = 0.0 must be > 0.0 m2"),
+    ("Plant", "J_alpha", math.nan, r"Plant: J_alpha = nan is not finite"),
+    ("Plant", "R", math.inf, r"Plant: R = inf is not finite"),
+    ("Controller", "Kp_z", -1.0, r"Controller: Kp_z = -1.0 must be >= 0.0"),
+    ("Controller", "Ts", 0.0, r"Controller: Ts = 0.0 must be > 0.0 s"),
+    ("CurrentLoop", "Kp", -168.0, r"CurrentLoop: Kp = -168.0 must be > 0.0 V/A"),
+    ("CurrentLoop", "V_max", math.nan, r"CurrentLoop: V_max = nan is not finite"),
+])
+def test_parameter_out_of_range_is_fmi2error(fmu_dir, block, name, value, match):
+    assert refused(fmu_dir, block, start={name: value}, match=match) == 3
+
+
+def test_catcher_not_below_landing_gap_is_fmi2error(fmu_dir):
+    status = refused(fmu_dir, "Plant", start={"gap_min": 0.02},
+                     match=r"Plant: gap_min = 0.02 must be below gap_land = 0.011 m")
+    assert status == 3
+
+
+@pytest.mark.parametrize("block, name", [("Plant", "v[2]"), ("Plant", "rail[4]"),
+                                         ("Controller", "gap[1]"), ("CurrentLoop", "i[3]")])
+def test_non_finite_input_is_fmi2error(fmu_dir, block, name):
+    status = refused(fmu_dir, block, inputs={name: math.nan},
+                     match=rf"{block}: input {re.escape(name)} = nan is not finite")
+    assert status == 3
+
+
+@pytest.mark.parametrize("block", BLOCK_NAMES)
+def test_step_size_not_positive_is_fmi2error(fmu_dir, block):
+    for dt in (0.0, -5e-5):
+        assert refused(fmu_dir, block, steps=((0.0, dt),),
+                       match=rf"{block}: step size {dt!r} s must be positive") == 3
+
+
+@pytest.mark.parametrize("block", BLOCK_NAMES)
+def test_do_step_at_the_wrong_communication_point_is_fmi2error(fmu_dir, block):
+    dt = BLOCKS[block].default_step
+    status = refused(fmu_dir, block, steps=((0.0, dt), (3 * dt, dt)),
+                     match=rf"{block}: doStep at t = {3 * dt!r} s, but the FMU is at t = "
+                           rf"{dt!r} s")
+    assert status == 3
+
+
+def test_fixed_parameter_cannot_change_during_a_run(fmu_dir):
+    inst = Fmu(fmu_dir / "Plant.fmu").instantiate("fixed", logging=True)
+    try:
+        inst.setup()
+        with pytest.raises(FmuError) as err:
+            inst.set({"M": 150.0})
+        assert err.value.status == 3
+        assert "Plant: M = 150.0 is a fixed parameter" in " ".join(inst.messages)
+    finally:
+        inst.free()
+
+
+def test_orchestrator_names_component_variable_and_value(system_ssp):
+    with pytest.raises(CosimError, match=r"component Controller: Kp_alpha = -5.0 refused.*"
+                                         r"Kp_alpha = -5.0 must be >= 0.0"):
+        Simulation(system_ssp, parameters={"Controller.Kp_alpha": -5.0}).run(stop_time=0.01)
+    with pytest.raises(CosimError, match=r"component Plant: .*rail\[2\] = inf"):
+        Simulation(system_ssp, parameters={"Plant.rail[2]": math.inf}).run(stop_time=0.01)
