@@ -416,3 +416,20 @@ def test_orchestrator_names_component_variable_and_value(system_ssp):
         Simulation(system_ssp, parameters={"Controller.Kp_alpha": -5.0}).run(stop_time=0.01)
     with pytest.raises(CosimError, match=r"component Plant: .*rail\[2\] = inf"):
         Simulation(system_ssp, parameters={"Plant.rail[2]": math.inf}).run(stop_time=0.01)
+
+
+@pytest.mark.parametrize("block", BLOCK_NAMES)
+def test_step_too_large_is_refused_quickly(fmu_dir, block):
+    status = refused(fmu_dir, block, steps=((0.0, 1e6),), match=rf"{block}: step size 1000000.0")
+    assert status == 3
+
+
+def test_do_step_before_initialization_is_fmi2error(fmu_dir):
+    inst = Fmu(fmu_dir / "Controller.fmu").instantiate("early", logging=True)
+    try:
+        with pytest.raises(FmuError) as err:
+            inst.step(0.0, 2e-4)
+        assert err.value.status == 3
+        assert "doStep before fmi2ExitInitializationMode" in " ".join(inst.messages)
+    finally:
+        inst.free()

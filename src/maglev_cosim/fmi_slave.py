@@ -199,9 +199,17 @@ class BlockSlave(Fmi2Slave):
         if self._y is None:
             try:
                 model = self._ensure_model()
-                if model is None:
+                if model is None:  # failed before: say so, never a silent NaN
+                    self._fail(ModelError(f"{self.interface.name}: no outputs after the "
+                                          f"error: {self._failed}"))
                     return math.nan
-                self._y = list(model.outputs())
+                y = list(model.outputs())
+                bad = [(v.name, x) for v, x in zip(self.interface.outputs, y, strict=False)
+                       if not math.isfinite(x)]
+                if bad:
+                    raise ModelError(f"{self.interface.name}: output {bad[0][0]} = "
+                                     f"{bad[0][1]!r} is not finite")
+                self._y = y
             except Exception as exc:  # noqa: BLE001
                 self._fail(exc)
                 return math.nan
@@ -248,6 +256,9 @@ class BlockSlave(Fmi2Slave):
                      Fmi2Status.error)
             return False
         try:
+            if not self._initialized:
+                raise ModelError(f"{self.interface.name}: doStep before "
+                                 "fmi2ExitInitializationMode")
             if abs(current_time - self._time) > _TIME_TOL * max(1.0, abs(self._time)):
                 raise ModelError(f"{self.interface.name}: doStep at t = {current_time!r} s, "
                                  f"but the FMU is at t = {self._time!r} s")

@@ -47,6 +47,8 @@ from .params import ModelError
 _TOL_POS = 1e-12  # m: a stop point this close to its stop is on it
 _TOL_VEL = 1e-9  # m/s: ... and not moving away faster than this is in contact
 _TOL_LCP = 1e-9  # relative tolerance of the complementarity conditions
+_INF = math.inf
+MAX_SUBSTEPS = 50_000  # per doStep: a larger step is refused, not run for hours
 
 
 def _solve(a: list[list[float]], b: list[float]) -> list[float] | None:
@@ -215,6 +217,8 @@ class Plant:
                                  f"(rail[{n + 1}] = {u[7 + n]!r} m)")
             i = lam[n] / (l_leak + 2.0 * k[n] / gap)
             f = k[n] * i * i / (gap * gap)
+            if not f < _INF:
+                raise ModelError(f"Plant: force of magnet {n + 1} = {f!r} N (current {i!r} A)")
             qz -= f
             qa -= ym[n] * f
             qb -= xm[n] * f
@@ -249,6 +253,8 @@ class Plant:
             kn = k[n]
             i = lam / (l_leak + 2.0 * kn / gap)
             f = kn * i * i / (gap * gap)
+            if not f < _INF:
+                raise ModelError(f"Plant: force of magnet {n + 1} = {f!r} N (current {i!r} A)")
             qz -= f
             qa -= ym[n] * f
             qb -= xm[n] * f
@@ -441,9 +447,25 @@ class Plant:
             if not math.isfinite(value):
                 raise ModelError(f"Plant: input {name} = {value!r} is not finite")
         n = max(1, math.ceil(dt / self.p["h_max"] - 1e-9))
+        if n > MAX_SUBSTEPS:
+            raise ModelError(f"Plant: step size {dt!r} s needs {n} internal steps of at most "
+                             f"h_max = {self.p['h_max']!r} s (more than {MAX_SUBSTEPS})")
         h = dt / n
-        for _ in range(n):
-            self._substep(h)
+        before = self.get_state()
+        try:
+            for _ in range(n):
+                self._substep(h)
+            state = self.q + self.qd + self.lam
+            if not all(math.isfinite(x) for x in state):
+                raise ModelError(f"Plant: the state became non-finite in the step from "
+                                 f"t = {t!r} s (q = {self.q}, flux = {self.lam}); inputs "
+                                 f"{dict(zip(self._inputs, self.u, strict=True))}")
+        except (ModelError, ArithmeticError) as exc:
+            self.set_state(before)  # a failed step changes nothing
+            if isinstance(exc, ModelError):
+                raise
+            raise ModelError(f"Plant: the step from t = {t!r} s failed ({exc}); inputs "
+                             f"{dict(zip(self._inputs, self.u, strict=True))}") from None
         self.time += dt
 
     def forces(self, q: list[float] | None = None,
@@ -452,7 +474,7 @@ class Plant:
         q = self.q if q is None else q
         gaps = self.gaps(q)
         cur = self.currents() if currents is None else currents
-        return [self._k[n] * cur[n] ** 2 / gaps[n] ** 2 for n in range(4)]
+        return [self._k[n] * cur[n] * cur[n] / (gaps[n] * gaps[n]) for n in range(4)]
 
     def gaps(self, q: list[float] | None = None) -> list[float]:
         q = self.q if q is None else q
@@ -495,5 +517,5 @@ class Plant:
         """
         gaps = self.gaps()
         cur = self.currents()
-        forces = [self._k[n] * cur[n] ** 2 / gaps[n] ** 2 for n in range(4)]
+        forces = [self._k[n] * cur[n] * cur[n] / (gaps[n] * gaps[n]) for n in range(4)]
         return gaps + cur + list(self.q) + forces + self.contacts()

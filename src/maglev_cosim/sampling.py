@@ -18,6 +18,7 @@ from .params import ModelError
 
 # Instants closer than this fraction of Ts count as equal (float communication points).
 _EPS = 1e-6
+MAX_SAMPLES = 50_000  # per step: a larger step is refused, not run for hours
 
 
 class SampledBlock:
@@ -85,8 +86,22 @@ class SampledBlock:
             if not math.isfinite(value):
                 raise ModelError(f"{self.interface.name}: input {name} = {value!r} is not finite")
         t_end = (t + dt) / ts
+        if t_end - self.k > MAX_SAMPLES:
+            raise ModelError(f"{self.interface.name}: step size {dt!r} s holds more than "
+                             f"{MAX_SAMPLES} samples of Ts = {ts!r} s")
+        before = None
         while self.k < t_end - _EPS:
-            self._pending.append((self.k, self.compute()))
+            if before is None:
+                before = self.get_state()
+            y = self.compute()
+            bad = [(v.name, x) for v, x in zip(self.interface.outputs, y, strict=False)
+                   if not math.isfinite(x)]
+            if bad:
+                self.set_state(before)  # a failed step changes nothing
+                raise ModelError(f"{self.interface.name}: output {bad[0][0]} = {bad[0][1]!r} "
+                                 f"is not finite at sample {self.k} (inputs "
+                                 f"{dict(zip(self._inputs, self.u, strict=True))})")
+            self._pending.append((self.k, y))
             self.k += 1
         while self._pending and self._pending[0][0] + 1 <= t_end + _EPS:
             self.y = self._pending.pop(0)[1]
