@@ -213,3 +213,41 @@ def test_progress_is_reported(system_ssp):
     Simulation(system_ssp).run(stop_time=0.02, record=["Plant.z"],
                                progress=lambda t, stop: seen.append((t, stop)))
     assert len(seen) == 20 and seen[-1] == pytest.approx((0.02, 0.02))
+
+
+def test_component_order_in_the_ssp_does_not_matter(system_ssp, ssp_folder):
+    import re
+
+    path = ssp_folder / "SystemStructure.ssd"
+    text = path.read_text()
+    comps = re.findall(r"\s*<ssd:Component .*?</ssd:Component>", text, flags=re.S)
+    reordered = text.replace("".join(comps), "".join(reversed(comps)))
+    assert reordered != text
+    path.write_text(reordered)
+    rec = ["Plant.z", "Controller.i_ref[1]", "Controller.gap[1]"]
+    a = Simulation(system_ssp).run(stop_time=0.2, record=rec)
+    b = Simulation(ssp_folder).run(stop_time=0.2, record=rec)
+    for name in rec:
+        assert np.array_equal(a[name], b[name]), name
+    assert b["Controller.gap[1]"][0] == P["gap_land"]
+
+
+def test_recorded_inputs_are_what_the_component_uses(system_ssp):
+    r = Simulation(system_ssp).run(stop_time=0.01, record=["CurrentLoop.v[1]", "Plant.v[1]",
+                                                           "Controller.i_ref[1]",
+                                                           "CurrentLoop.i_ref[1]"])
+    assert np.array_equal(r["Plant.v[1]"], r["CurrentLoop.v[1]"])
+    assert np.array_equal(r["CurrentLoop.i_ref[1]"], r["Controller.i_ref[1]"])
+
+
+def test_stop_time_must_be_whole_base_steps(system_ssp):
+    with pytest.raises(CosimError, match="not a whole number of base steps"):
+        Simulation(system_ssp).run(stop_time=1.2e-4)
+    with pytest.raises(CosimError, match="not a whole number of base steps"):
+        Simulation(system_ssp).run(stop_time=1e-6)
+
+
+def test_last_slow_step_is_cut_at_the_stop_time(system_ssp):
+    r = Simulation(system_ssp).run(stop_time=3e-4, record=["Controller.steps"])
+    assert r.steps == {"Plant": 6, "Controller": 2, "CurrentLoop": 6}
+    assert r["time"][-1] == pytest.approx(3e-4)

@@ -433,3 +433,83 @@ def test_do_step_before_initialization_is_fmi2error(fmu_dir):
         assert "doStep before fmi2ExitInitializationMode" in " ".join(inst.messages)
     finally:
         inst.free()
+
+
+# ------------------------------------------------- regressions from review
+def test_set_fmu_state_recovers_from_an_error(fmu_dir):
+    inst = Fmu(fmu_dir / "Plant.fmu").instantiate("recover", logging=True)
+    try:
+        inst.setup(start_values={"z0": 8e-3}, inputs={"v[1]": 30.0})
+        run_steps(inst, "Plant", 10)
+        state = inst.slave.getFMUstate()
+        want = run_steps(inst, "Plant", 10, 10 * 5e-5)
+        inst.slave.setFMUstate(state)
+        with pytest.raises(FmuError):
+            inst.step(10 * 5e-5, 1e6)  # refused: too large
+        inst.slave.setFMUstate(state)
+        inst.failed = False
+        assert run_steps(inst, "Plant", 10, 10 * 5e-5) == want
+        inst.slave.freeFMUstate(state)
+        assert state.value is None  # FMI 2.0: freed states are NULL
+    finally:
+        inst.free()
+
+
+def test_boolean_and_string_calls_are_errors_not_fatal(fmu_dir):
+    inst = Fmu(fmu_dir / "CurrentLoop.fmu").instantiate("types", logging=True)
+    try:
+        inst.setup()
+        for call in (lambda: inst.slave.getBoolean([0]), lambda: inst.slave.getString([1]),
+                     lambda: inst.slave.setBoolean([0], [True]),
+                     lambda: inst.slave.setString([1], ["x"])):
+            with pytest.raises(Exception, match="status 3"):
+                call()
+        assert "is not a Boolean variable" in " ".join(inst.messages)
+        # still alive: get works, and a reset clears the error
+        inst.slave.reset()
+        inst.setup()
+        assert inst.get(["v[1]"]) == [0.0]
+        inst.failed = False
+    finally:
+        inst.free()
+
+
+def test_sampled_block_starts_at_the_start_time(fmu_dir):
+    def run(t0):
+        inst = Fmu(fmu_dir / "Controller.fmu").instantiate(f"t{t0}")
+        try:
+            inst.setup(start_time=t0, inputs={f"gap[{n}]": 6e-3 for n in range(1, 5)})
+            return run_steps(inst, "Controller", 12, t0)
+        finally:
+            inst.free()
+
+    assert run(1.0) == run(0.0)
+
+
+def test_outputs_in_initialization_mode_follow_the_inputs(fmu_dir):
+    inst = Fmu(fmu_dir / "Controller.fmu").instantiate("initmode")
+    try:
+        inst.slave.setupExperiment(startTime=0.0)
+        inst.slave.enterInitializationMode()
+        inst.set({f"gap[{n}]": 5e-3 for n in range(1, 5)})
+        assert inst.get(["z_est"]) == [5e-3]
+        inst.slave.exitInitializationMode()
+        assert inst.get(["z_est"]) == [5e-3]
+    finally:
+        inst.free()
+
+
+def test_a_pooled_instance_starts_fresh(fmu_dir):
+    fmu = Fmu(fmu_dir / "CurrentLoop.fmu")
+    a = fmu.instantiate("first")
+    a.setup(start_values={"Kp": 100.0}, inputs={"i_ref[1]": 1.0})
+    run_steps(a, "CurrentLoop", 100)
+    a.free()
+    b = fmu.instantiate("second")  # the shim hands out the freed one, reset
+    try:
+        from fmpy.fmi2 import fmi2LastSuccessfulTime
+
+        assert b.slave.getRealStatus(fmi2LastSuccessfulTime) == 0.0
+        assert b.get(["Kp", "i_ref[1]", "v[1]", "steps"]) == [168.0, 0.0, 0.0, 0]
+    finally:
+        b.free()

@@ -202,3 +202,12 @@ def test_state_round_trip():
     plant.set_state(state)
     run(plant, 0.01)
     assert (list(plant.q), list(plant.lam)) == after
+
+
+def test_large_internal_step_still_locates_the_catcher_impact():
+    plant = Plant({"h_max": 1e-3})
+    plant.u[0:4] = [150.0] * 4
+    for k in range(100):
+        plant.step(k * 1e-3, 1e-3)
+        assert min(plant.gaps()) >= P["gap_min"]
+    assert plant.q == [P["gap_min"], 0.0, 0.0] and plant.contacts() == [-1] * 4

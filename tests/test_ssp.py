@@ -95,3 +95,20 @@ def test_schema_violation_is_reported(ssp_folder):
     edit(ssp_folder, r"</ssd:Connections>", "</ssd:Connectionz>")
     with pytest.raises(ssp.SspError, match="not valid SSP 1.0"):
         ssp.read(ssp_folder)
+
+
+def test_binding_prefix_is_prepended_and_system_bindings_apply(ssp_folder):
+    ssd = ssp_folder / "SystemStructure.ssd"
+    (ssp_folder / "resources" / "sys.ssv").write_text(
+        '<?xml version="1.0" encoding="UTF-8"?>\n'
+        '<ssv:ParameterSet xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues"'
+        ' version="1.0" name="initialValues"><ssv:Parameters>'
+        '<ssv:Parameter name="M"><ssv:Real value="210.0"/></ssv:Parameter>'
+        '</ssv:Parameters></ssv:ParameterSet>\n')
+    text = ssd.read_text().replace(
+        "    <ssd:Elements>",
+        '    <ssd:ParameterBindings>\n      <ssd:ParameterBinding source="resources/sys.ssv" '
+        'prefix="Plant." />\n    </ssd:ParameterBindings>\n    <ssd:Elements>', 1)
+    ssd.write_text(text)
+    s = ssp.read(ssp_folder)
+    assert s.components["Plant"].parameters["M"] == 210.0

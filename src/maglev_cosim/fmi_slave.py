@@ -139,6 +139,25 @@ class BlockSlave(Fmi2Slave):
                 out.append(self._params[k])
         return out
 
+    # There are no Boolean or String variables; PythonFMU's own versions would raise.
+    def get_boolean(self, vrs: list[int]) -> list[bool]:
+        return [self._no_such(vr, "Boolean") or False for vr in vrs]
+
+    def get_string(self, vrs: list[int]) -> list[str]:
+        return [self._no_such(vr, "String") or "" for vr in vrs]
+
+    def set_boolean(self, vrs: list[int], values: list[bool]) -> None:
+        for vr in vrs:
+            self._no_such(vr, "Boolean")
+
+    def set_string(self, vrs: list[int], values: list[str]) -> None:
+        for vr in vrs:
+            self._no_such(vr, "String")
+
+    def _no_such(self, vr: int, typ: str) -> None:
+        self._fail(ModelError(f"{self.interface.name}: value reference {vr} is not a {typ} "
+                              "variable"))
+
     def set_real(self, vrs: list[int], values: list[float]) -> None:
         self._set(vrs, values, "Real")
 
@@ -203,6 +222,8 @@ class BlockSlave(Fmi2Slave):
                     self._fail(ModelError(f"{self.interface.name}: no outputs after the "
                                           f"error: {self._failed}"))
                     return math.nan
+                if not self._initialized:
+                    self._restart(model)
                 y = list(model.outputs())
                 bad = [(v.name, x) for v, x in zip(self.interface.outputs, y, strict=False)
                        if not math.isfinite(x)]
@@ -219,8 +240,10 @@ class BlockSlave(Fmi2Slave):
     def _ensure_model(self) -> object | None:
         if self._model is None and self._failed is None:
             try:
-                self._model = self.model_class(self._params)
-                self._model.u = self._u  # the wrapper's input list is the model's
+                model = self.model_class(self._params)
+                model.u = self._u  # the wrapper's input list is the model's
+                self._restart(model)
+                self._model = model
             except Exception as exc:  # noqa: BLE001
                 self._fail(exc)
         return self._model
@@ -232,20 +255,25 @@ class BlockSlave(Fmi2Slave):
             msg = f"{self.interface.name}: internal error: {exc!r}\n{traceback.format_exc()}"
         if self._failed is None:
             self._failed = msg
-        # PythonFMU hands the text to the logger as a printf format
-        self.log(msg.replace("%", "%%"), Fmi2Status.error)
+        self.log(msg, Fmi2Status.error)
 
     # ------------------------------------------------------------ lifecycle
     def setup_experiment(self, start_time: float, stop_time: float | None = None,
                          tolerance: float | None = None) -> None:
         self._time = float(start_time)
 
+    def _restart(self, model: object) -> None:
+        """The model at the start time, its outputs from the inputs as they are now."""
+        model.reset()
+        if hasattr(model, "start"):
+            model.start(self._time)
+        self._y = None
+
     def exit_initialization_mode(self) -> None:
         model = self._ensure_model()
-        if model is not None and hasattr(model, "reset"):
+        if model is not None:
             try:
-                model.reset()  # outputs before the first sample from the initial inputs
-                self._y = None
+                self._restart(model)
             except Exception as exc:  # noqa: BLE001
                 self._fail(exc)
         self._initialized = True
@@ -276,6 +304,7 @@ class BlockSlave(Fmi2Slave):
         model = self._ensure_model()
         return {"params": dict(self._params), "u": list(self._u), "time": self._time,
                 "steps": self._steps, "initialized": self._initialized,
+                "failed": self._failed,
                 "model": model.get_state() if model is not None else None}
 
     def _set_fmu_state(self, state: dict) -> None:
@@ -284,6 +313,7 @@ class BlockSlave(Fmi2Slave):
             self._u[:] = state["u"]
             self._time, self._steps = state["time"], state["steps"]
             self._initialized = state["initialized"]
+            self._failed = state["failed"]  # an error after the state was taken is undone
             self._model = None
             self._y = None
             if state["model"] is not None:

@@ -26,6 +26,11 @@ Transfer semantics (``mode``):
     sources' present outputs (those of their last completed step, which for a
     slow component in mid-step belong to the end of that step).
 
+Recording: at each output instant, an output shows the value of its component's
+last step that ended by then (``ecos``: of its last step); a connected input shows
+what the component uses from then on.  When the stop time is not a multiple of a
+component's step, its last step is shortened to end there.
+
 Nothing here assumes PythonFMU or these three blocks.
 """
 
@@ -203,9 +208,9 @@ class _Port:
             self.error(self.name, "fmi2SetReal", st, inputs=dict(zip(self.ri, val,
                                                                      strict=True)))
 
-    def step(self, t: float, base: float) -> None:
+    def step(self, t: float, base: float, ticks: int) -> None:
         self.calls += 1
-        st = self.do_step(self.c, t, self.ticks * base, 1)
+        st = self.do_step(self.c, t, ticks * base, 1)
         if st > _FMI_WARNING:
             self.error(self.name, f"fmi2DoStep(t = {t!r})", st)
         self.steps += 1
@@ -314,7 +319,11 @@ class Simulation:
         if stop is None or not stop > sysm.start_time:
             raise CosimError(f"stop time {stop!r} s must be after the start time "
                              f"{sysm.start_time!r} s")
-        n_ticks = round((stop - sysm.start_time) / base)
+        span = (stop - sysm.start_time) / base
+        n_ticks = round(span)
+        if n_ticks < 1 or abs(span - n_ticks) > 1e-9 * span:
+            raise CosimError(f"stop time {stop!r} s: the run from {sysm.start_time!r} s is not "
+                             f"a whole number of base steps of {base!r} s")
         every = 1 if output_interval is None else round(output_interval / base)
         if every < 1 or (output_interval is not None
                          and abs(every * base - output_interval) > 1e-9 * output_interval):
@@ -456,9 +465,10 @@ class Simulation:
                 r[c + 1] = arr[k]
             row += 1
 
-        for p in comps:  # outputs after initialization, inputs as propagated in it
+        for p in comps:  # outputs after initialization ...
             p.fetch()
             p.fetch_recorded()
+        for p in comps:  # ... and the inputs as propagated during it
             p.push(None)
         sample(0)
         report_every = max(1, n_ticks // 20)
@@ -466,35 +476,38 @@ class Simulation:
         for tick in range(n_ticks):
             due = phases[tick % period]
             t = t0 + tick * base
+            left = n_ticks - tick  # a component's last step ends at the stop time
             if not ecos:
                 if tick:
                     for p in due:  # their previous step ended now: its outputs count now
                         p.fetch()
                         if (-tick) % every < p.ticks:  # shown at a record tick before the next
                             p.fetch_recorded()
-                    if tick % every == 0:
-                        sample(tick)
                     for p in due:
                         p.push(tick if only_finishing else None)
+                    if tick % every == 0:
+                        sample(tick)
                 for p in due:
-                    p.step(t, base)
+                    p.step(t, base, p.ticks if p.ticks <= left else left)
             else:
-                if tick:
-                    for p in due:
-                        p.push(None)
                 for p in due:
-                    p.step(t, base)
+                    p.step(t, base, p.ticks if p.ticks <= left else left)
+                for p in due:
                     p.fetch()  # ecos: the latest outputs, whatever time they belong to
                     if (-(tick + 1)) % every < p.ticks:
                         p.fetch_recorded()
+                for p in phases[(tick + 1) % period]:  # transferred after every base step
+                    p.push(None)
                 if (tick + 1) % every == 0:
                     sample(tick + 1)
             if progress is not None and (tick + 1) % report_every == 0:
                 progress((tick + 1) * base, n_ticks * base)
-        if not ecos:  # the last step end
-            for p in phases[n_ticks % period]:
+        if not ecos:  # every component's last step ends at the stop time
+            for p in comps:
                 p.fetch()
                 p.fetch_recorded()
+            for p in comps:  # the inputs as they would be handed on
+                p.push(n_ticks if only_finishing else None)
             if n_ticks % every == 0:
                 sample(n_ticks)
         wall = _time.perf_counter() - start

@@ -51,6 +51,10 @@ _INF = math.inf
 MAX_SUBSTEPS = 50_000  # per doStep: a larger step is refused, not run for hours
 
 
+class _GapError(ModelError):
+    """A magnetic gap <= 0: beyond the catcher in a trial step, or a rail input too large."""
+
+
 def _solve(a: list[list[float]], b: list[float]) -> list[float] | None:
     """Solve a small dense system by Gaussian elimination; None if singular."""
     n = len(b)
@@ -213,8 +217,8 @@ class Plant:
         for n in range(4):
             gap = q[0] + ym[n] * q[1] + xm[n] * q[2] + u[7 + n]
             if not gap > 0.0:
-                raise ModelError(f"Plant: gap[{n + 1}] = {gap!r} m is not positive "
-                                 f"(rail[{n + 1}] = {u[7 + n]!r} m)")
+                raise _GapError(f"Plant: gap[{n + 1}] = {gap!r} m is not positive "
+                                f"(rail[{n + 1}] = {u[7 + n]!r} m)")
             i = lam[n] / (l_leak + 2.0 * k[n] / gap)
             f = k[n] * i * i / (gap * gap)
             if not f < _INF:
@@ -248,8 +252,8 @@ class Plant:
         for n, lam in ((0, l1), (1, l2), (2, l3), (3, l4)):
             gap = z + ym[n] * al + xm[n] * be + u[7 + n]
             if not gap > 0.0:
-                raise ModelError(f"Plant: gap[{n + 1}] = {gap!r} m is not positive "
-                                 f"(rail[{n + 1}] = {u[7 + n]!r} m)")
+                raise _GapError(f"Plant: gap[{n + 1}] = {gap!r} m is not positive "
+                                f"(rail[{n + 1}] = {u[7 + n]!r} m)")
             kn = k[n]
             i = lam / (l_leak + 2.0 * kn / gap)
             f = kn * i * i / (gap * gap)
@@ -411,8 +415,12 @@ class Plant:
         remaining = h
         for _ in range(16):  # at most a few impacts in one substep
             act = self.active
-            q1, v1, l1 = self._rk4(remaining, act)
-            if self._max_penetration(q1, act) <= _TOL_POS:
+            try:
+                q1, v1, l1 = self._rk4(remaining, act)
+            except _GapError:
+                # a trial stage went through the catcher (large steps): locate the impact
+                q1 = None
+            if q1 is not None and self._max_penetration(q1, act) <= _TOL_POS:
                 self.q, self.qd, self.lam = q1, v1, l1
                 self._project()
                 self._update_contacts()
@@ -420,8 +428,12 @@ class Plant:
             lo, hi = 0.0, 1.0  # bisection on the fraction of the step to the first impact
             for _ in range(50):
                 mid = 0.5 * (lo + hi)
-                qm = self._rk4(mid * remaining, act)[0]
-                if self._max_penetration(qm, act) > 0.0:
+                try:
+                    qm = self._rk4(mid * remaining, act)[0]
+                    through = self._max_penetration(qm, act) > 0.0
+                except _GapError:
+                    through = True
+                if through:
                     hi = mid
                 else:
                     lo = mid

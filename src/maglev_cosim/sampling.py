@@ -42,6 +42,10 @@ class SampledBlock:
         self._pending: list[tuple[int, list[float]]] = []
         self.reset_state()
 
+    def start(self, t0: float) -> None:
+        """Begin at time t0: the first sample is the first k Ts >= t0."""
+        self.k = max(0, math.ceil(t0 / self.p["Ts"] - _EPS))
+
     def reset_state(self) -> None:
         """Reset the block's own dynamic state."""
 

@@ -180,6 +180,7 @@ class Component:
     source: Path
     connectors: dict[str, Connector]
     parameters: dict[str, float | int | bool | str] = field(default_factory=dict)
+    parameter_types: dict[str, str] = field(default_factory=dict)  # ssv type of each
     step_size: float | None = None  # from osp:StepSizeHint
 
 
@@ -269,7 +270,8 @@ def _typed_value(el: ET.Element, ns: str) -> tuple[str, object] | None:
     return None
 
 
-def _parameter_set(ps: ET.Element, what: str, units_out: dict) -> dict[str, object]:
+def _parameter_set(ps: ET.Element, what: str, units_out: dict,
+                   types_out: dict | None = None) -> dict[str, object]:
     out: dict[str, object] = {}
     params = ps.find("ssv:Parameters", NS)
     for p in (params.findall("ssv:Parameter", NS) if params is not None else []):
@@ -278,6 +280,8 @@ def _parameter_set(ps: ET.Element, what: str, units_out: dict) -> dict[str, obje
             raise SspError(f"{what}: parameter {p.get('name')!r} has no ssv type element "
                            "(ssv:Real, ssv:Integer, ...)")
         out[p.get("name")] = tv[1]
+        if types_out is not None:
+            types_out[p.get("name")] = tv[0]
     _read_units(ps.find("ssv:Units", NS), units_out)
     return out
 
@@ -290,6 +294,29 @@ def _resource(root: Path, source: str, what: str) -> Path:
     if not path.exists():
         raise SspError(f"{what}: {source!r} not found (looked for {path})")
     return path
+
+
+def _bindings(el: ET.Element, root: Path, what: str, units_map: dict,
+              validate: bool) -> dict[str, tuple[object, str]]:
+    """{name: (value, type)} of an element's parameter bindings, the binding's prefix
+    prepended to every name (SSP 1.0)."""
+    out: dict[str, tuple[object, str]] = {}
+    binds = el.find("ssd:ParameterBindings", NS)
+    for b in (binds.findall("ssd:ParameterBinding", NS) if binds is not None else []):
+        prefix = b.get("prefix", "")
+        types: dict[str, str] = {}
+        if b.get("source"):
+            ssv = _resource(root, b.get("source"), what)
+            ptree = ET.parse(ssv)
+            if validate:
+                _validate(ptree, "SystemStructureParameterValues.xsd", ssv.name)
+            values = _parameter_set(ptree.getroot(), f"{what}, {ssv.name}", units_map, types)
+        else:
+            ps = b.find("ssd:ParameterValues/ssv:ParameterSet", NS)
+            values = {} if ps is None else _parameter_set(ps, what, units_map, types)
+        for k, v in values.items():
+            out[prefix + k] = (v, types[k])
+    return out
 
 
 def read(path: str | Path, validate: bool = True) -> System:
@@ -343,20 +370,9 @@ def read(path: str | Path, validate: bool = True) -> System:
                 raise SspError(f"{what}: connector {c.get('name')!r} has no type element")
             connectors[c.get("name")] = Connector(c.get("name"), c.get("kind"), typ, unit)
         comp = Component(name, source, connectors)
-        binds = el.find("ssd:ParameterBindings", NS)
-        for b in (binds.findall("ssd:ParameterBinding", NS) if binds is not None else []):
-            prefix = b.get("prefix", "")
-            if b.get("source"):
-                ssv = _resource(root, b.get("source"), what)
-                ptree = ET.parse(ssv)
-                if validate:
-                    _validate(ptree, "SystemStructureParameterValues.xsd", ssv.name)
-                values = _parameter_set(ptree.getroot(), f"{what}, {ssv.name}", units_map)
-            else:
-                ps = b.find("ssd:ParameterValues/ssv:ParameterSet", NS)
-                values = {} if ps is None else _parameter_set(ps, what, units_map)
-            for k, v in values.items():
-                comp.parameters[k[len(prefix):] if prefix and k.startswith(prefix) else k] = v
+        for k, (v, t) in _bindings(el, root, what, units_map, validate).items():
+            comp.parameters[k] = v
+            comp.parameter_types[k] = t
         for ann in el.findall("ssd:Annotations/ssc:Annotation", NS):
             hint = ann.find("osp:StepSizeHint", NS)
             if ann.get("type") == OSP_ANNOTATION and hint is not None:
@@ -369,6 +385,14 @@ def read(path: str | Path, validate: bool = True) -> System:
     for c in (cons.findall("ssd:Connection", NS) if cons is not None else []):
         connections.append(Connection(c.get("startElement"), c.get("startConnector"),
                                       c.get("endElement"), c.get("endConnector")))
+    # bindings on the system name their variables hierarchically: Component.variable
+    for k, (v, t) in _bindings(system_el, root, "system", units_map, validate).items():
+        comp_name, _, var = k.partition(".")
+        if comp_name not in components or not var:
+            raise SspError(f"system parameter binding {k!r}: no component {comp_name!r} "
+                           "(names are Component.variable)")
+        components[comp_name].parameters[var] = v
+        components[comp_name].parameter_types[var] = t
     system = System(system_el.get("name") or top.get("name"), root, components, connections,
                     units_map, _tmp=tmp)
     exp = top.find("ssd:DefaultExperiment", NS)
@@ -453,13 +477,15 @@ def materialize(source: str | Path, dest: Path, parameters: dict[str, object] | 
             raise SspError(f"override {key}: no component {comp!r}")
         params[comp][var] = value
     set_name = parameter_set_name or top.get("name") or "parameters"
+    sys_binds = top.find("ssd:System/ssd:ParameterBindings", NS)
+    if sys_binds is not None:  # their values are in the components' sets below
+        top.find("ssd:System", NS).remove(sys_binds)
     for el in top.find("ssd:System/ssd:Elements", NS):
         name = el.get("name")
         comp = system.components[name]
         fmu = Path((replace or {}).get(name, comp.source)).resolve()
         target = dest / "resources" / f"{name}.fmu"
-        if not target.exists():
-            shutil.copy2(fmu, target)  # a copy: `source` may be a temporary extraction
+        shutil.copy2(fmu, target)  # a copy: `source` may be a temporary extraction
         el.set("source", f"resources/{name}.fmu")
         binds = el.find("ssd:ParameterBindings", NS)
         if binds is not None:
@@ -469,14 +495,18 @@ def materialize(source: str | Path, dest: Path, parameters: dict[str, object] | 
             pe = ET.SubElement(ps, _q("ssv:Parameters"))
             for var, value in params[name].items():
                 p = ET.SubElement(pe, _q("ssv:Parameter"), name=var)
-                if isinstance(value, bool):
-                    ET.SubElement(p, _q("ssv:Boolean"), value=str(value).lower())
-                elif isinstance(value, int):
-                    ET.SubElement(p, _q("ssv:Integer"), value=str(value))
-                elif isinstance(value, float):
-                    ET.SubElement(p, _q("ssv:Real"), value=_num(value))
+                typ = comp.parameter_types.get(var) or (
+                    "Boolean" if isinstance(value, bool) else
+                    "Real" if isinstance(value, (int, float)) else "String")
+                if typ == "Boolean":
+                    text = str(bool(value)).lower()
+                elif typ in ("Integer", "Enumeration"):
+                    text = str(int(value))
+                elif typ == "Real":
+                    text = _num(value)
                 else:
-                    ET.SubElement(p, _q("ssv:String"), value=str(value))
+                    text = str(value)
+                ET.SubElement(p, _q(f"ssv:{typ}"), value=text)
             (dest / "resources" / f"{name}.ssv").write_bytes(_pretty(ps))
             binds = ET.Element(_q("ssd:ParameterBindings"))
             ET.SubElement(binds, _q("ssd:ParameterBinding"), source=f"resources/{name}.ssv")

@@ -95,6 +95,8 @@ typedef struct Shim {
     fmi2Component inner;
     char *name;
     char *resources;
+    char *guid;
+    fmi2Real last_time;          /* end of the last successful doStep, for fmi2GetRealStatus */
     fmi2CallbackFunctions host;  /* the host's callbacks */
     fmi2CallbackFunctions mine;  /* ours, given to PythonFMU: logger with env = this */
     int errors;                  /* error messages the Python side logged so far */
@@ -135,12 +137,11 @@ static void shim_logger(fmi2ComponentEnvironment env, fmi2String instanceName,
 {
     Shim *s = (Shim *)env;
     char buf[4096];
-    va_list ap;
     (void)instanceName;
     if (s == NULL) return;
-    va_start(ap, message);
-    vsnprintf(buf, sizeof buf, message ? message : "", ap);
-    va_end(ap);
+    /* PythonFMU passes its text as the format, with no arguments: take it as text, so
+       a '%' in a message (its exception texts are not escaped) cannot read varargs */
+    snprintf(buf, sizeof buf, "%s", message ? message : "");
     if (status >= fmi2Error) s->errors++;
     if (status >= fmi2Warning || (s->logging_on && category_enabled(s, category)))
         host_log(s, status, category ? category : "logAll", "%s", buf);
@@ -318,8 +319,9 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
     Shim *s = NULL, **p;
     if (functions == NULL || fmuType != fmi2CoSimulation) return NULL;
     pthread_mutex_lock(&lock);
-    for (p = &pool; *p; p = &(*p)->next) {  /* a pooled instance of the same resources */
-        if (strcmp((*p)->resources, fmuResourceLocation ? fmuResourceLocation : "") == 0) {
+    for (p = &pool; *p; p = &(*p)->next) {  /* a pooled instance of the same FMU */
+        if (strcmp((*p)->resources, fmuResourceLocation ? fmuResourceLocation : "") == 0
+            && strcmp((*p)->guid, fmuGUID ? fmuGUID : "") == 0) {
             s = *p;
             *p = s->next;
             break;
@@ -329,7 +331,9 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
         s = calloc(1, sizeof *s);
         if (s == NULL) goto fail;
         s->resources = copy(fmuResourceLocation);
+        s->guid = copy(fmuGUID);
     }
+    s->last_time = 0.0;
     free(s->name);
     s->name = copy(instanceName);
     s->host = *functions;
@@ -356,6 +360,7 @@ fail:
     if (s) {
         free(s->name);
         free(s->resources);
+        free(s->guid);
         free(s);
     }
     pthread_mutex_unlock(&lock);
@@ -371,6 +376,7 @@ void fmi2FreeInstance(fmi2Component c)
         /* PythonFMU may hold freed objects after a fatal error: leak, do not touch */
         free(s->name);
         free(s->resources);
+        free(s->guid);
         free(s);
         return;
     }
@@ -435,6 +441,7 @@ fmi2Status fmi2Reset(fmi2Component c)
     SHIM(c)
     st_ = reset_in_place(s);
     s->errors = 0;  /* the earlier errors are gone with the old state */
+    s->last_time = 0.0;
     before_ = 0;
     return result(s, before_, st_);
 }
@@ -472,7 +479,10 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state)
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state)
 {
     SHIM(c)
-    FORWARD(inner.FreeFMUstate(s->inner, state))
+    if (state == NULL || *state == NULL) return fmi2OK;
+    st_ = inner.FreeFMUstate(s->inner, state);
+    if (st_ <= fmi2Warning) *state = NULL;  /* as FMI 2.0 requires; PythonFMU does not */
+    return result(s, before_, st_);
 }
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size)
@@ -532,8 +542,11 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                       fmi2Boolean noSetFMUStatePriorToCurrentPoint)
 {
     SHIM(c)
-    FORWARD(inner.DoStep(s->inner, currentCommunicationPoint, communicationStepSize,
-                         noSetFMUStatePriorToCurrentPoint))
+    st_ = inner.DoStep(s->inner, currentCommunicationPoint, communicationStepSize,
+                       noSetFMUStatePriorToCurrentPoint);
+    st_ = result(s, before_, st_);
+    if (st_ <= fmi2Warning) s->last_time = currentCommunicationPoint + communicationStepSize;
+    return st_;
 }
 
 fmi2Status fmi2CancelStep(fmi2Component c)
@@ -552,6 +565,10 @@ fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind k, fmi2Status *va
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *value)
 {
     SHIM(c)
+    if (k == fmi2LastSuccessfulTime && value != NULL) {  /* PythonFMU's survives pooling */
+        *value = s->last_time;
+        return fmi2OK;
+    }
     FORWARD(inner.GetRealStatus(s->inner, k, value))
 }
 
