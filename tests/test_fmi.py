@@ -315,20 +315,33 @@ def test_500_instantiations_grow_memory_by_under_1kb_each(fmu_dir, block):
 EXIT_SCRIPT = textwrap.dedent("""
     import sys
     from maglev_cosim.fmu import Fmu
-    for name in ("Plant", "Controller", "CurrentLoop"):
-        for k in range(2):
-            inst = Fmu(f"{sys.argv[1]}/{name}.fmu").instantiate(f"{name}{k}")
-            inst.setup()
-            for j in range(20):
-                inst.step(j * 5e-5, 5e-5)
-            inst.free()
+    for copy in range(int(sys.argv[2])):  # each Fmu() extracts anew: a library copy each
+        for name in ("Plant", "Controller", "CurrentLoop"):
+            fmu = Fmu(f"{sys.argv[1]}/{name}.fmu")
+            for k in range(2):
+                inst = fmu.instantiate(f"{name}{k}")
+                inst.setup()
+                for j in range(20):
+                    inst.step(j * 5e-5, 5e-5)
+                inst.free()
     print("ok")
 """)
 
 
-def test_processes_that_load_run_and_free_the_fmus_exit_cleanly(fmu_dir):
-    for run in range(50):
-        proc = subprocess.run([sys.executable, "-c", EXIT_SCRIPT, str(fmu_dir)],
+def test_pythonfmu_exit_destructor_is_disarmed(fmu_dir):
+    from maglev_cosim.build import elf_symbol_offset
+
+    for block in BLOCK_NAMES:
+        with zipfile.ZipFile(fmu_dir / f"{block}.fmu") as z:
+            lib = z.read("binaries/linux64/pythonfmu-export.so")
+        off = elf_symbol_offset(lib, "finalizePythonInterpreter")
+        assert lib[off:off + 5] == bytes.fromhex("f30f1efac3")  # endbr64; ret
+
+
+@pytest.mark.parametrize("copies, runs", [(1, 50), (4, 15)])
+def test_processes_that_load_run_and_free_the_fmus_exit_cleanly(fmu_dir, copies, runs):
+    for run in range(runs):
+        proc = subprocess.run([sys.executable, "-c", EXIT_SCRIPT, str(fmu_dir), str(copies)],
                               capture_output=True, text=True, timeout=120)
         assert proc.returncode == 0 and proc.stdout.strip() == "ok", (run, proc.stderr)
         assert "corrupted" not in proc.stderr and "double free" not in proc.stderr

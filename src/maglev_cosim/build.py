@@ -146,11 +146,53 @@ def _install_shim(fmu: Path, model: str) -> None:
             for item in zin.infolist():
                 data = zin.read(item.filename)
                 if item.filename == ours:
-                    zout.writestr("binaries/linux64/pythonfmu-export.so", data)
+                    zout.writestr("binaries/linux64/pythonfmu-export.so",
+                                  patch_pythonfmu_exit(data))
                     zout.write(shim, ours)
                 else:
                     zout.writestr(item, data)
         shutil.move(rebuilt, fmu)
+
+
+def elf_symbol_offset(data: bytes, name: str) -> int:
+    """File offset of a function symbol in an x86-64 ELF shared library (from .symtab)."""
+    import struct
+
+    if data[:4] != b"\x7fELF" or data[4] != 2 or data[5] != 1:
+        raise BuildError("not a 64-bit little-endian ELF file")
+    shoff, = struct.unpack_from("<Q", data, 0x28)
+    shentsize, shnum, _ = struct.unpack_from("<HHH", data, 0x3A)
+    sections = [struct.unpack_from("<IIQQQQIIQQ", data, shoff + k * shentsize)
+                for k in range(shnum)]
+    for sh in sections:
+        if sh[1] != 2:  # SHT_SYMTAB
+            continue
+        strtab = sections[sh[6]]
+        for k in range(sh[5] // sh[9]):
+            st_name, _, _, shndx, value, _ = struct.unpack_from("<IBBHQQ", data,
+                                                                 sh[4] + k * sh[9])
+            end = data.index(b"\0", strtab[4] + st_name)
+            if data[strtab[4] + st_name:end].decode() == name and 0 < shndx < shnum:
+                sec = sections[shndx]
+                return value - sec[3] + sec[4]  # address -> file offset
+    raise BuildError(f"symbol {name} not found")
+
+
+# PythonFMU 0.7.0 (its issue #229): at process exit its destructor function
+# finalizePythonInterpreter resets the static shared_ptr<PyState> that the C++
+# runtime may already have destroyed, and so decrements a freed reference count:
+# heap corruption ("corrupted double-linked list"), now and then, when a process
+# that used its FMUs exits.  The static's own destructor releases the state once;
+# the function is made to return at once.
+_FINALIZE_START = bytes.fromhex("f30f1efa55660fefc0")  # endbr64; push %rbp; pxor ...
+
+
+def patch_pythonfmu_exit(data: bytes) -> bytes:
+    off = elf_symbol_offset(data, "finalizePythonInterpreter")
+    if data[off:off + len(_FINALIZE_START)] != _FINALIZE_START:
+        raise BuildError("PythonFMU's finalizePythonInterpreter is not the code this build "
+                         "knows (PythonFMU 0.7.0, linux64): refusing to patch it")
+    return data[:off + 4] + b"\xc3" + data[off + 5:]  # after endbr64: ret
 
 
 class BuildError(RuntimeError):

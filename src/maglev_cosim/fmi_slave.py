@@ -225,8 +225,9 @@ class BlockSlave(Fmi2Slave):
                 if not self._initialized:
                     self._restart(model)
                 y = list(model.outputs())
-                bad = [(v.name, x) for v, x in zip(self.interface.outputs, y, strict=False)
-                       if not math.isfinite(x)]
+                bad = [] if math.isfinite(sum(y)) else [  # (a sum can also overflow)
+                    (v.name, x) for v, x in zip(self.interface.outputs, y, strict=False)
+                    if not math.isfinite(x)]
                 if bad:
                     raise ModelError(f"{self.interface.name}: output {bad[0][0]} = "
                                      f"{bad[0][1]!r} is not finite")

@@ -455,20 +455,20 @@ class Plant:
         time-invariant: t is taken for the blocks' common interface)."""
         if not dt > 0.0 or not math.isfinite(dt):
             raise ModelError(f"Plant: step size {dt!r} s must be positive and finite")
-        for name, value in zip(self._inputs, self.u, strict=True):
-            if not math.isfinite(value):
-                raise ModelError(f"Plant: input {name} = {value!r} is not finite")
+        if not math.isfinite(sum(self.u)):  # one C loop; the names only on a failure
+            for name, value in zip(self._inputs, self.u, strict=True):
+                if not math.isfinite(value):
+                    raise ModelError(f"Plant: input {name} = {value!r} is not finite")
         n = max(1, math.ceil(dt / self.p["h_max"] - 1e-9))
         if n > MAX_SUBSTEPS:
             raise ModelError(f"Plant: step size {dt!r} s needs {n} internal steps of at most "
                              f"h_max = {self.p['h_max']!r} s (more than {MAX_SUBSTEPS})")
         h = dt / n
-        before = self.get_state()
+        before = (self.q[:], self.qd[:], self.lam[:], self.time, self.active)
         try:
             for _ in range(n):
                 self._substep(h)
-            state = self.q + self.qd + self.lam
-            if not all(math.isfinite(x) for x in state):
+            if not all(map(math.isfinite, self.q + self.qd + self.lam)):
                 raise ModelError(f"Plant: the state became non-finite in the step from "
                                  f"t = {t!r} s (q = {self.q}, flux = {self.lam}); inputs "
                                  f"{dict(zip(self._inputs, self.u, strict=True))}")

@@ -86,9 +86,11 @@ class SampledBlock:
         if not dt > 0.0 or not math.isfinite(dt):
             raise ModelError(f"{self.interface.name}: step size {dt!r} s must be positive "
                              "and finite")
-        for name, value in zip(self._inputs, self.u, strict=True):
-            if not math.isfinite(value):
-                raise ModelError(f"{self.interface.name}: input {name} = {value!r} is not finite")
+        if not math.isfinite(sum(self.u)):  # one C loop; the names only on a failure
+            for name, value in zip(self._inputs, self.u, strict=True):
+                if not math.isfinite(value):
+                    raise ModelError(f"{self.interface.name}: input {name} = {value!r} is "
+                                     "not finite")
         t_end = (t + dt) / ts
         if t_end - self.k > MAX_SAMPLES:
             raise ModelError(f"{self.interface.name}: step size {dt!r} s holds more than "
@@ -96,12 +98,14 @@ class SampledBlock:
         before = None
         while self.k < t_end - _EPS:
             if before is None:
-                before = self.get_state()
+                before = (self.k, self.y, list(self._pending), self.dynamic_state())
             y = self.compute()
-            bad = [(v.name, x) for v, x in zip(self.interface.outputs, y, strict=False)
-                   if not math.isfinite(x)]
+            bad = [] if math.isfinite(sum(y)) else [  # (a sum can also overflow)
+                (v.name, x) for v, x in zip(self.interface.outputs, y, strict=False)
+                if not math.isfinite(x)]
             if bad:
-                self.set_state(before)  # a failed step changes nothing
+                self.k, self.y, self._pending = before[0], before[1], before[2]
+                self.set_dynamic_state(before[3])  # a failed step changes nothing
                 raise ModelError(f"{self.interface.name}: output {bad[0][0]} = {bad[0][1]!r} "
                                  f"is not finite at sample {self.k} (inputs "
                                  f"{dict(zip(self._inputs, self.u, strict=True))})")
