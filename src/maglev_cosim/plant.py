@@ -208,31 +208,9 @@ class Plant:
                 out.append((n, -1))
         return tuple(out)
 
-    def _free_rhs(self, q: list[float], lam: list[float]) -> tuple[list[float], list[float]]:
-        """Generalised force and flux derivatives without contact forces."""
-        u, k, xm, ym = self.u, self._k, self._xm, self._ym
-        l_leak, r = self.p["L_leak"], self.p["R"]
-        qz, qa, qb = self._qg[0] + u[4], self._qg[1] + u[5], self._qg[2] + u[6]
-        dlam = [0.0] * 4
-        for n in range(4):
-            gap = q[0] + ym[n] * q[1] + xm[n] * q[2] + u[7 + n]
-            if not gap > 0.0:
-                raise _GapError(f"Plant: gap[{n + 1}] = {gap!r} m is not positive "
-                                f"(rail[{n + 1}] = {u[7 + n]!r} m)")
-            i = lam[n] / (l_leak + 2.0 * k[n] / gap)
-            f = k[n] * i * i / (gap * gap)
-            if not f < _INF:
-                raise ModelError(f"Plant: force of magnet {n + 1} = {f!r} N (current {i!r} A)")
-            qz -= f
-            qa -= ym[n] * f
-            qb -= xm[n] * f
-            d = u[n] - r * i
-            dlam[n] = 0.0 if (lam[n] <= 0.0 and d < 0.0) else d
-        return [qz, qa, qb], dlam
-
     def _rhs(self, q: list[float], qd: list[float], lam: list[float], active: tuple):
-        force, dlam = self._free_rhs(q, lam)
-        acc = self._mv(force)
+        a = self._accel_free(q[0], q[1], q[2], lam[0], lam[1], lam[2], lam[3])
+        acc, dlam = list(a[:3]), list(a[3:])
         if active:
             inv = self._compliance_inv(active)
             b = [self._phid(acc, n, s) for (n, s) in active]
@@ -244,7 +222,8 @@ class Plant:
 
     def _accel_free(self, z: float, al: float, be: float, l1: float, l2: float, l3: float,
                     l4: float) -> tuple[float, ...]:
-        """`_free_rhs` followed by `_mv`, unrolled on scalars: the hot path of free flight."""
+        """Generalised accelerations without contact forces and the flux derivatives, on
+        scalars (the hot path)."""
         u, k, xm, ym = self.u, self._k, self._xm, self._ym
         l_leak, r = self._l_leak, self._r
         qz, qa, qb = self._qg[0] + u[4], self._qg[1] + u[5], self._qg[2] + u[6]
@@ -384,8 +363,8 @@ class Plant:
         if not cand:
             self.active = ()
             return
-        force, _ = self._free_rhs(self.q, self.lam)
-        acc = self._mv(force)
+        q, lam = self.q, self.lam
+        acc = self._accel_free(q[0], q[1], q[2], lam[0], lam[1], lam[2], lam[3])[:3]
         act, _ = self._lcp(cand, {j: self._phid(acc, *j) for j in cand})
         self.active = act
 
@@ -508,7 +487,7 @@ class Plant:
         """Free (no contact) generalised accelerations at pose q with given coil currents."""
         gaps = self.gaps(q)
         lam = [currents[n] * (self.p["L_leak"] + 2.0 * self._k[n] / gaps[n]) for n in range(4)]
-        return self._mv(self._free_rhs(q, lam)[0])
+        return list(self._accel_free(q[0], q[1], q[2], *lam)[:3])
 
     def contacts(self) -> list[int]:
         """Per stop point: 1 on the skid, -1 on the catcher, 0 free."""
