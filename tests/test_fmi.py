@@ -146,20 +146,10 @@ def host_script(block, n_steps, seed, instances=1):
 
 
 def python_run(fmu_path, block, start, seq):
-    itf = BLOCKS[block]
-    outs = [v.name for v in itf.outputs if v.type == "Real"]
-    inst = Fmu(fmu_path).instantiate("py")
-    rows = []
-    try:
-        inst.setup(start_values=start)
-        dt = itf.default_step
-        for k, u in enumerate(seq):
-            inst.set(u)
-            inst.step(k * dt, dt)
-            rows.append(inst.get(outs))
-    finally:
-        inst.free()
-    return rows
+    from test_fmus import run_fmu
+
+    outs = [v.name for v in BLOCKS[block].outputs if v.type == "Real"]
+    return run_fmu(fmu_path, block, seq, BLOCKS[block].default_step, start, names=outs)
 
 
 @pytest.mark.parametrize("block", BLOCK_NAMES)

@@ -38,10 +38,12 @@ def input_sequence(block, n, seed):
     return seq
 
 
-def run_fmu(path, block, seq, dt, start_values):
+def run_fmu(path, block, seq, dt, start_values, names=None):
+    """Drive an FMU with one input dict per step; the listed outputs (default all) after
+    each step."""
     fmu = Fmu(path)
     inst = fmu.instantiate(block.lower())
-    names = [v.name for v in BLOCKS[block].outputs]
+    names = names or [v.name for v in BLOCKS[block].outputs]
     try:
         inst.setup(start_values=start_values, inputs=seq[0])
         out = []
