@@ -17,8 +17,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent
 sys.path.insert(0, str(ROOT / "src"))  # works from a plain checkout too
 
-from maglev_cosim import ssp  # noqa: E402
-from maglev_cosim.build import build_all  # noqa: E402
+from maglev_cosim.cosim import ssp  # noqa: E402
+from maglev_cosim.ems import ssp_writer  # noqa: E402
+from maglev_cosim.ems.build import build_all  # noqa: E402
+from maglev_cosim.ems.system import SYSTEM_NAME  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -28,11 +30,11 @@ def main(argv: list[str] | None = None) -> int:
                     help="rewrite ssp/ from the interface declarations before packing")
     args = ap.parse_args(argv)
     if args.regenerate_ssp:
-        for path in ssp.write_sources(ROOT / "ssp"):
+        for path in ssp_writer.write_sources(ROOT / "ssp"):
             print(f"wrote {path}")
     for path in build_all(ROOT / "fmus", args.out):
         print(f"built {path}")
-    archive = ssp.pack(ROOT / "ssp", args.out, args.out / f"{ssp.SYSTEM_NAME}.ssp")
+    archive = ssp_writer.pack(ROOT / "ssp", args.out, args.out / f"{SYSTEM_NAME}.ssp")
     ssp.read(archive)  # the packed system must read back and validate
     print(f"packed {archive}")
     return 0

@@ -26,10 +26,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
-from maglev_cosim import scenarios  # noqa: E402
-from maglev_cosim.closed_loop import simulate  # noqa: E402
-from maglev_cosim.engines import ENGINES, run_engine  # noqa: E402
-from maglev_cosim.orchestrator import Simulation  # noqa: E402
+from maglev_cosim.ems.closed_loop import simulate  # noqa: E402
+from maglev_cosim.cosim.engines import ENGINES, run_engine  # noqa: E402
+from maglev_cosim.cosim.master import Simulation  # noqa: E402
+
+from maglev_cosim.ems import scenarios  # noqa: E402
 
 STOP = 1.5
 

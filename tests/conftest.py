@@ -1,20 +1,19 @@
-import sys
 from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+from tests.helpers import ROOT
 
 
 @pytest.fixture(scope="session")
 def fmu_dir(tmp_path_factory) -> Path:
     """The three FMUs, built once per test session from the working tree."""
-    from maglev_cosim import ssp
-    from maglev_cosim.build import build_all
+    from maglev_cosim.ems import ssp_writer
+    from maglev_cosim.ems.build import build_all
 
     out = tmp_path_factory.mktemp("fmus")
     build_all(ROOT / "fmus", out)
-    ssp.pack(ROOT / "ssp", out, out / "EMSVehicle.ssp")
+    ssp_writer.pack(ROOT / "ssp", out, out / "EMSVehicle.ssp")
     return out
 
 
@@ -33,6 +32,3 @@ def ssp_folder(system_ssp, tmp_path) -> Path:
     with zipfile.ZipFile(system_ssp) as z:
         z.extractall(folder)
     return folder
-
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from maglev_cosim import params
-from maglev_cosim.closed_loop import Schedule, simulate
+from maglev_cosim.ems.closed_loop import Schedule, simulate
+from maglev_cosim.model import design, magnet, params
 
 P = params.VEHICLE
 
@@ -53,20 +53,14 @@ def test_off_centre_load_is_levelled_by_unequal_currents():
 
 
 def test_heavier_vehicle_with_redesigned_controller_still_lifts():
-    from maglev_cosim import design
-
     heavy = {**P, "M": 260.0}
-    g = design.design_controller(heavy, params.CURRENT_LOOP)
-    ctrl = {"I_bias": g["I_bias"]}
-    for m in design.MODES:
-        ctrl.update({f"Kp_{m}": g[m].Kp, f"Ki_{m}": g[m].Ki, f"Kd_{m}": g[m].Kd,
-                     f"Tf_{m}": g[m].Tf, f"i_{m}_max": g[m].limit})
+    ctrl = design.gains_to_parameters(design.design_controller(heavy, params.CURRENT_LOOP))
     r = simulate(1.5, parameters={"Plant": {"M": 260.0}, "Controller": ctrl},
                  record_every=100)
     z = np.asarray(r["Plant.z"])
     assert z.min() >= 5e-3 - 0.05e-3
     assert z[-1] == pytest.approx(5e-3, abs=1e-6)
-    assert r["Plant.i[1]"][-1] == pytest.approx(params.equilibrium_current(heavy, 5e-3),
+    assert r["Plant.i[1]"][-1] == pytest.approx(magnet.equilibrium_current(heavy, 5e-3),
                                                 rel=1e-3)
 
 
@@ -74,13 +68,8 @@ def test_slower_position_loop_schedule():
     """At 2 kHz (the slowest sensible rate) the redesigned loop still lifts and settles,
     with an overshoot under 10 % of the travel."""
     sched = Schedule(ticks={"Plant": 1, "CurrentLoop": 1, "Controller": 10})
-    from maglev_cosim import design
-
     g = design.design_controller(P, params.CURRENT_LOOP, ts=5e-4)
-    ctrl = {"Ts": 5e-4}
-    for m in design.MODES:
-        ctrl.update({f"Kp_{m}": g[m].Kp, f"Ki_{m}": g[m].Ki, f"Kd_{m}": g[m].Kd,
-                     f"Tf_{m}": g[m].Tf})
+    ctrl = {"Ts": 5e-4, **design.gains_to_parameters(g)}
     r = simulate(1.5, parameters={"Controller": ctrl}, schedule=sched, record_every=100)
     z = np.asarray(r["Plant.z"])
     assert z.min() >= 5e-3 - 0.6e-3

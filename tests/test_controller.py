@@ -5,8 +5,10 @@ import random
 
 import pytest
 
-from maglev_cosim import design, params
-from maglev_cosim.controller import (
+from maglev_cosim.ems import analysis
+from maglev_cosim.errors import ModelError, ParameterError
+from maglev_cosim.model import design, magnet, params
+from maglev_cosim.model.controller import (
     SX,
     SY,
     Controller,
@@ -15,10 +17,10 @@ from maglev_cosim.controller import (
     gaps_to_modes,
     modes_to_gaps,
 )
-from maglev_cosim.current_loop import CurrentLoop
-from maglev_cosim.interface import CONTROLLER, CURRENT_LOOP
-from maglev_cosim.params import ModelError, ParameterError
-from maglev_cosim.plant import Plant
+from maglev_cosim.model.controller_interface import CONTROLLER
+from maglev_cosim.model.current_loop import CurrentLoop
+from maglev_cosim.model.current_loop_interface import CURRENT_LOOP
+from maglev_cosim.model.plant import Plant
 
 P = params.VEHICLE
 TS = params.CONTROLLER["Ts"]
@@ -163,7 +165,7 @@ def test_current_loop_is_proportional_limited_and_delayed():
     cl.u[0:4] = [1.0, 5.0, -3.0, 30.0]  # refs: negative and too large are clipped
     cl.u[4:8] = [0.99, 5.5, 0.0, 19.9]
     cl.reset()
-    assert cl.outputs() == [0.0] * 4
+    assert cl.outputs()[:4] == [0.0] * 4
     cl.step(0.0, ts)
     v = cl.outputs()
     assert v[0] == pytest.approx(kp * 0.01)
@@ -181,7 +183,7 @@ def test_design_keeps_40_degrees_with_delays_and_current_loop():
     for vehicle in (P, {**P, "M": 300.0, "J_alpha": 18.0}, {**P, "N": 700.0}):
         gains = design.design_controller(vehicle, cl)
         for m in design.MODES:
-            pm, wc = design.phase_margin(vehicle, cl, TS, m, gains[m])
+            pm, wc = analysis.phase_margin(vehicle, cl, TS, m, gains[m])
             assert pm >= 40.0, (m, pm)
             assert wc == pytest.approx(gains[m].wc, rel=1e-6)
 
@@ -195,11 +197,11 @@ def test_design_follows_the_plant():
     assert CONTROLLER["Kp_z"].start == base["z"].Kp
     assert CONTROLLER["I_bias"].start == base["I_bias"]
     assert base["I_bias"] == pytest.approx(
-        params.equilibrium_current(P, 5e-3) * (168 + 2) / 168)
+        magnet.equilibrium_current(P, 5e-3) * (168 + 2) / 168)
 
 
 @pytest.mark.parametrize("name, value", [("Ts", 0.0), ("Kp_z", -1.0), ("Tf_alpha", 0.0),
-                                         ("I_max", math.nan), ("w_ref", -10.0)])
+                                         ("i_ref_max", math.nan), ("w_ref", -10.0)])
 def test_controller_refuses_bad_parameters(name, value):
     with pytest.raises(ParameterError, match=rf"Controller: {name} ="):
         Controller({name: value})

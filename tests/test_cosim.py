@@ -7,10 +7,12 @@ import zipfile
 import numpy as np
 import pytest
 
-from maglev_cosim import params, scenarios
-from maglev_cosim.closed_loop import simulate
-from maglev_cosim.engines import run_engine
-from maglev_cosim.orchestrator import CosimError, Simulation
+from maglev_cosim.cosim.engines import run_engine
+from maglev_cosim.cosim.master import Simulation
+from maglev_cosim.ems import scenarios
+from maglev_cosim.ems.closed_loop import simulate
+from maglev_cosim.errors import CosimError, SettingsError
+from maglev_cosim.model import params
 
 P = params.VEHICLE
 REC = scenarios.LIFT_RECORD
@@ -192,9 +194,11 @@ def test_missing_replacement_fmu(system_ssp, tmp_path):
 
 
 def test_unknown_component_and_mode(system_ssp):
-    with pytest.raises(CosimError, match="no component 'Plnat'"):
+    with pytest.raises(SettingsError, match="'Plnat': no such component"):
         Simulation(system_ssp, step_sizes={"Plnat": 1e-4})
-    with pytest.raises(CosimError, match="transfer mode 'gauss'"):
+    with pytest.raises(SettingsError, match="no component 'Plnat'"):
+        Simulation(system_ssp, replace={"Plnat": "x.fmu"})
+    with pytest.raises(SettingsError, match="transfer mode 'gauss'"):
         Simulation(system_ssp, mode="gauss")
 
 
@@ -241,9 +245,10 @@ def test_recorded_inputs_are_what_the_component_uses(system_ssp):
 
 
 def test_stop_time_must_be_whole_base_steps(system_ssp):
-    with pytest.raises(CosimError, match="not a whole number of base steps"):
+    with pytest.raises(SettingsError, match=r"0.00012 s is not a whole multiple of the base "
+                       r"step 5e-05 s \(the nearest are 0.0001 s or 0.00015"):
         Simulation(system_ssp).run(stop_time=1.2e-4)
-    with pytest.raises(CosimError, match="not a whole number of base steps"):
+    with pytest.raises(SettingsError, match="not a whole multiple of the base step"):
         Simulation(system_ssp).run(stop_time=1e-6)
 
 

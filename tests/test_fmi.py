@@ -16,10 +16,11 @@ import pytest
 from fmpy import extract
 from fmpy.validation import validate_fmu
 
-from maglev_cosim import units
-from maglev_cosim.fmu import Fmu, FmuError
-from maglev_cosim.interface import BLOCKS
-from maglev_cosim.orchestrator import CosimError, Simulation
+from maglev_cosim.cosim.fmu import Fmu
+from maglev_cosim.cosim.master import Simulation
+from maglev_cosim.ems.system import INTERFACES as BLOCKS
+from maglev_cosim.errors import CosimError, FmuError
+from maglev_cosim.model import units
 
 HERE = Path(__file__).resolve().parent
 BLOCK_NAMES = list(BLOCKS)
@@ -146,7 +147,7 @@ def host_script(block, n_steps, seed, instances=1):
 
 
 def python_run(fmu_path, block, start, seq):
-    from test_fmus import run_fmu
+    from tests.helpers import run_fmu
 
     outs = [v.name for v in BLOCKS[block].outputs if v.type == "Real"]
     return run_fmu(fmu_path, block, seq, BLOCKS[block].default_step, start, names=outs)
@@ -304,7 +305,7 @@ def test_500_instantiations_grow_memory_by_under_1kb_each(fmu_dir, block):
 
 EXIT_SCRIPT = textwrap.dedent("""
     import sys
-    from maglev_cosim.fmu import Fmu
+    from maglev_cosim.cosim.fmu import Fmu
     for copy in range(int(sys.argv[2])):  # each Fmu() extracts anew: a library copy each
         for name in ("Plant", "Controller", "CurrentLoop"):
             fmu = Fmu(f"{sys.argv[1]}/{name}.fmu")
@@ -319,7 +320,7 @@ EXIT_SCRIPT = textwrap.dedent("""
 
 
 def test_pythonfmu_exit_destructor_is_disarmed(fmu_dir):
-    from maglev_cosim.build import elf_symbol_offset
+    from maglev_cosim.fmi.build import elf_symbol_offset
 
     for block in BLOCK_NAMES:
         with zipfile.ZipFile(fmu_dir / f"{block}.fmu") as z:

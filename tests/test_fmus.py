@@ -1,6 +1,5 @@
 """The three FMUs against their plain modules, run with FMPy in this process."""
 
-import random
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
@@ -8,68 +7,13 @@ import zipfile
 
 import pytest
 
-from maglev_cosim import build
-from maglev_cosim.controller import Controller
-from maglev_cosim.current_loop import CurrentLoop
-from maglev_cosim.fmu import Fmu, FmuError
-from maglev_cosim.interface import BLOCKS
-from maglev_cosim.plant import Plant
-
-MODELS = {"Plant": Plant, "Controller": Controller, "CurrentLoop": CurrentLoop}
-
-
-def input_sequence(block, n, seed):
-    """Plausible, varied inputs for `block`, one dict per step."""
-    rnd = random.Random(seed)
-    seq = []
-    for _ in range(n):
-        if block == "Plant":
-            u = {f"v[{k}]": rnd.uniform(0.0, 80.0) for k in range(1, 5)}
-            u.update({"F_ext": rnd.uniform(-50, 50), "T_alpha": rnd.uniform(-5, 5),
-                      "T_beta": rnd.uniform(-5, 5)})
-            u.update({f"rail[{k}]": rnd.uniform(-1e-5, 1e-5) for k in range(1, 5)})
-        elif block == "Controller":
-            u = {f"gap[{k}]": 6e-3 + rnd.uniform(-1e-4, 1e-4) for k in range(1, 5)}
-            u.update({"z_cmd": 5e-3, "alpha_cmd": rnd.uniform(-1e-4, 1e-4), "beta_cmd": 0.0})
-        else:
-            u = {f"i_ref[{k}]": rnd.uniform(0, 15) for k in range(1, 5)}
-            u.update({f"i[{k}]": rnd.uniform(0, 15) for k in range(1, 5)})
-        seq.append(u)
-    return seq
-
-
-def run_fmu(path, block, seq, dt, start_values, names=None):
-    """Drive an FMU with one input dict per step; the listed outputs (default all) after
-    each step."""
-    fmu = Fmu(path)
-    inst = fmu.instantiate(block.lower())
-    names = names or [v.name for v in BLOCKS[block].outputs]
-    try:
-        inst.setup(start_values=start_values, inputs=seq[0])
-        out = []
-        for k, u in enumerate(seq):
-            inst.set(u)
-            inst.step(k * dt, dt)
-            out.append(inst.get(names))
-    finally:
-        inst.free()
-    return out
-
-
-def run_module(block, seq, dt, start_values):
-    model = MODELS[block](start_values)
-    names = [v.name for v in BLOCKS[block].inputs]
-    for name, value in seq[0].items():
-        model.u[names.index(name)] = value
-    model.reset()
-    out = []
-    for k, u in enumerate(seq):
-        for name, value in u.items():
-            model.u[names.index(name)] = value
-        model.step(k * dt, dt)
-        out.append(list(model.outputs()) + [k + 1])  # + the FMU's step counter
-    return out
-
+from maglev_cosim.cosim.fmu import Fmu
+from maglev_cosim.ems.build import specs
+from maglev_cosim.ems.closed_loop import MODELS
+from maglev_cosim.ems.system import INTERFACES as BLOCKS
+from maglev_cosim.errors import BuildError, FmuError
+from maglev_cosim.fmi import build
+from tests.helpers import ROOT, input_sequence, run_fmu, run_module
 
 CASES = [
     ("Plant", 5e-5, {"z0": 8e-3, "y_cg": 0.01}),
@@ -109,8 +53,8 @@ print(len(res), res["steps"][-1])
 def test_each_fmu_runs_its_own_bundled_code(fmu_dir, block, monkeypatch):
     """The host has maglev_cosim imported; the FMU must not pick it up."""
 
-    spec = next(s for s in build.FMUS if s.name == block)
-    private = build.private_name(spec, build.LIBRARY.parents[1] / "fmus")
+    spec = next(s for s in specs(ROOT / "fmus") if s.name == block)
+    private = build.private_name(spec)
     # sabotage the host's copy: an FMU that used it would produce nothing useful
     model = MODELS[block]
     monkeypatch.setattr(model, "step", lambda self, t, dt: None)
@@ -121,14 +65,40 @@ def test_each_fmu_runs_its_own_bundled_code(fmu_dir, block, monkeypatch):
     mod = sys.modules[private]
     assert "maglev_cosim" not in mod.__name__
     assert f"{private}" in mod.__file__ and "resources" in mod.__file__
-    for name in spec.modules:
-        assert f"{private}.{name}" in sys.modules
+    for path in build.bundled_modules(spec.entry):
+        rel = path.relative_to(build.PACKAGE).with_suffix("").parts
+        name = ".".join((private,) + (rel[:-1] if rel[-1] == "__init__" else rel))
+        assert name in sys.modules, name
 
 
 def test_private_names_differ_between_fmus():
-    root = build.LIBRARY.parents[1] / "fmus"
-    names = {build.private_name(s, root) for s in build.FMUS}
-    assert len(names) == len(build.FMUS)
+    all_specs = specs(ROOT / "fmus")
+    assert len({build.private_name(s) for s in all_specs}) == len(all_specs) == 3
+
+
+def test_each_fmu_bundles_what_its_model_imports_and_nothing_else():
+    bundled = {s.name: {p.relative_to(build.PACKAGE).as_posix()
+                        for p in build.bundled_modules(s.entry)}
+               for s in specs(ROOT / "fmus")}
+    assert "model/plant.py" in bundled["Plant"] and "model/contact.py" in bundled["Plant"]
+    assert "model/design.py" not in bundled["Plant"]  # only the Controller's defaults
+    assert "model/design.py" in bundled["Controller"]
+    for files in bundled.values():
+        assert "fmi/slave.py" in files and "errors.py" in files
+        assert not any(f.startswith(("cosim/", "ems/")) or f == "fmi/build.py" for f in files)
+
+
+def test_bundling_refuses_a_module_that_imports_a_third_party_package(tmp_path, monkeypatch):
+    lib = tmp_path / "maglev_cosim"
+    (lib / "model").mkdir(parents=True)
+    for f in ("__init__.py", "errors.py", "model/__init__.py"):
+        (lib / f).write_text("")
+    (lib / "model" / "bad.py").write_text("import math\nimport numpy\n")
+    entry = tmp_path / "entry.py"
+    entry.write_text("from maglev_cosim.model import bad\n")
+    monkeypatch.setattr(build, "PACKAGE", lib)
+    with pytest.raises(BuildError, match=r"model/bad.py line 2 imports 'numpy'"):
+        build.bundled_modules(entry)
 
 
 @pytest.mark.parametrize("block", list(BLOCKS))
@@ -148,9 +118,13 @@ def test_model_description_follows_the_declaration(fmu_dir, block):
         assert typ.tag == v.type
         if v.causality in ("parameter", "input"):
             assert float(typ.get("start")) == v.start
-    spec = next(s for s in build.FMUS if s.name == block)
-    bundled = {n.split("/")[-1] for n in names if n.startswith("resources/ems_")}
-    assert {f"{m}.py" for m in spec.modules} <= bundled
+    spec = next(s for s in specs(ROOT / "fmus") if s.name == block)
+    private = build.private_name(spec)
+    bundled = {n.removeprefix(f"resources/{private}/") for n in names
+               if n.startswith(f"resources/{private}/")}
+    expected = {p.relative_to(build.PACKAGE).as_posix() for p in build.bundled_modules(spec.entry)}
+    assert expected <= bundled
+    assert "documentation/readme.md" in names
 
 
 def test_bad_parameter_is_reported_through_the_fmu(fmu_dir):

@@ -10,7 +10,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from maglev_cosim.interface import BLOCKS
+from maglev_cosim.ems.system import INTERFACES as BLOCKS
 
 DRIVER = Path(__file__).resolve().parent / "fuzz_driver.py"
 

@@ -9,10 +9,10 @@ import shutil
 
 import numpy as np
 import pytest
-from cfmu.build_lag import build_lag_fmu
 
-from maglev_cosim.engines import run_engine
-from maglev_cosim.orchestrator import Simulation
+from maglev_cosim.cosim.engines import run_engine
+from maglev_cosim.cosim.master import Simulation
+from tests.cfmu.build_lag import build_lag_fmu
 
 H = 0.01  # base step
 TICKS = {"Lag1": 1, "Lag2": 2, "Lag3": 1}

@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from maglev_cosim import params
-from maglev_cosim.params import ModelError, ParameterError
-from maglev_cosim.plant import Plant
+from maglev_cosim.errors import ModelError, ParameterError
+from maglev_cosim.model import magnet, params
+from maglev_cosim.model.plant import Plant
 
 P = params.VEHICLE
 DT = 5e-5
@@ -23,10 +23,10 @@ def run(plant, seconds, dt=DT, every=None):
 
 
 def test_derived_constants_match_reference():
-    assert params.force_constant(P) == pytest.approx(4.021e-4, rel=1e-3)
-    assert params.inductance(P, 5e-3) == pytest.approx(0.181, rel=2e-3)
-    assert params.inductance(P, 11e-3) == pytest.approx(0.093, rel=2e-3)
-    assert params.equilibrium_current(P, 11e-3) == pytest.approx(12.15, rel=1e-3)
+    assert magnet.force_constant(P) == pytest.approx(4.021e-4, rel=1e-3)
+    assert magnet.inductance(P, 5e-3) == pytest.approx(0.181, rel=2e-3)
+    assert magnet.inductance(P, 11e-3) == pytest.approx(0.093, rel=2e-3)
+    assert magnet.equilibrium_current(P, 11e-3) == pytest.approx(12.15, rel=1e-3)
 
 
 def test_equilibrium_current_at_5mm():
@@ -48,7 +48,7 @@ def test_coil_on_skids_follows_first_order_response():
     plant = Plant()
     volts = 10.0  # V / R = 5 A, below the 12.15 A that would lift the vehicle
     plant.u[0:4] = [volts] * 4
-    tau = params.inductance(P, P["gap_land"]) / P["R"]
+    tau = magnet.inductance(P, P["gap_land"]) / P["R"]
     worst = 0.0
     for k in range(4000):
         plant.step(k * DT, DT)
@@ -60,7 +60,7 @@ def test_coil_on_skids_follows_first_order_response():
 
 def test_open_loop_poles_with_currents_held():
     plant = Plant({"z0": 5e-3})
-    i0 = params.equilibrium_current(P, 5e-3)
+    i0 = magnet.equilibrium_current(P, 5e-3)
     q0 = [5e-3, 0.0, 0.0]
     jac = np.zeros((6, 6))
     jac[0:3, 3:6] = np.eye(3)
@@ -90,7 +90,7 @@ def test_released_at_5mm_without_current_falls_onto_skids_and_stays():
 
 
 def test_vehicle_leaves_the_skids_only_when_the_magnets_carry_it():
-    hold = params.equilibrium_current(P, P["gap_land"])  # 12.15 A
+    hold = magnet.equilibrium_current(P, P["gap_land"])  # 12.15 A
     for factor, lifts in ((0.995, False), (1.005, True)):
         plant = Plant()
         plant.set_currents([factor * hold] * 4)
@@ -115,7 +115,7 @@ def test_strong_current_lifts_onto_the_catcher_without_penetration():
 
 def test_one_sided_lift_rotates_about_the_skids():
     plant = Plant()
-    hold = params.equilibrium_current(P, P["gap_land"])
+    hold = magnet.equilibrium_current(P, P["gap_land"])
     # magnets 1 and 3 (y = +b) pull hard, 2 and 4 are off: the +b side rises
     plant.set_currents([1.5 * hold, 0.0, 1.5 * hold, 0.0])
     plant.u[0:4] = [P["R"] * 1.5 * hold, 0.0, P["R"] * 1.5 * hold, 0.0]
@@ -130,7 +130,7 @@ def test_one_sided_lift_rotates_about_the_skids():
 
 def test_off_centre_gravity_and_placement_errors_couple_the_modes():
     q = [5e-3, 0.0, 0.0]
-    i0 = params.equilibrium_current(P, 5e-3)
+    i0 = magnet.equilibrium_current(P, 5e-3)
     off = Plant({"z0": 5e-3, "y_cg": 0.05}).accelerations(q, [i0] * 4)
     # the weight acting 5 cm off the x axis gives a roll moment M g y_cg
     mass = np.array([[P["M"], P["M"] * 0.05, 0], [P["M"] * 0.05, P["J_alpha"], 0],

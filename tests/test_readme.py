@@ -8,7 +8,8 @@ import subprocess
 import sys
 
 import pytest
-from conftest import ROOT
+
+from tests.helpers import ROOT
 
 
 def readme_commands():
@@ -36,7 +37,7 @@ def test_main_command_in_a_fresh_clone_writes_csv_and_png(tmp_path):
     env = {**os.environ, "PYTHONPATH": str(clone / "src")}
     subprocess.run([sys.executable, "build_fmus.py"], cwd=clone, env=env, check=True,
                    capture_output=True)
-    proc = subprocess.run([sys.executable, "-m", "maglev_cosim.cli", "run", "lift", "--quiet"],
+    proc = subprocess.run([sys.executable, "-m", "maglev_cosim.ems.cli", "run", "lift", "--quiet"],
                           cwd=clone, env=env, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     assert "settling time" in proc.stdout and "overshoot" in proc.stdout

@@ -3,26 +3,28 @@
 import re
 
 import pytest
-from conftest import ROOT
 
-from maglev_cosim import interface, ssp
-from maglev_cosim.orchestrator import CosimError, Simulation
+from maglev_cosim.cosim import ssp
+from maglev_cosim.cosim.master import Simulation
+from maglev_cosim.ems import ssp_writer, system
+from maglev_cosim.errors import SettingsError, SspError
+from tests.helpers import ROOT
 
 
 def test_committed_ssp_matches_the_declarations(tmp_path):
     """ssp/ is generated (python build_fmus.py --regenerate-ssp): it must not drift."""
-    ssp.write_sources(tmp_path)
-    for rel in ["SystemStructure.ssd"] + [f"resources/{n}.ssv"
-                                          for n in ssp.PARAMETER_SETS.values()]:
+    ssp_writer.write_sources(tmp_path)
+    for rel in ["SystemStructure.ssd"] + [f"resources/{b.parameter_set}.ssv"
+                                          for b in system.BLOCKS.values()]:
         assert (ROOT / "ssp" / rel).read_bytes() == (tmp_path / rel).read_bytes(), rel
 
 
 def test_system_reads_back(system_ssp):
     s = ssp.read(system_ssp)
     assert s.base_step == 5e-5 and s.stop_time == 1.5 and s.start_time == 0.0
-    assert {n: c.step_size for n, c in s.components.items()} == ssp.STEP_SIZES
-    assert len(s.connections) == len(interface.CONNECTIONS) == 16
-    for name, block in interface.BLOCKS.items():
+    assert {n: c.step_size for n, c in s.components.items()} == system.STEP_SIZES
+    assert len(s.connections) == len(system.CONNECTIONS) == 16
+    for name, block in system.INTERFACES.items():
         comp = s.components[name]
         assert set(comp.parameters) == {v.name for v in block.parameters}
         for v in block.parameters:
@@ -54,46 +56,47 @@ def edit(folder, pattern, repl, count=1):
 def test_step_size_not_a_multiple_of_the_base_step(ssp_folder):
     edit(ssp_folder, r'(<ssd:Component name="Controller".*?<osp:StepSizeHint value=)"[^"]*"',
          r'\1"0.00012"')
-    with pytest.raises(ssp.SspError, match=r"component Controller: step size 0.00012 s"):
+    with pytest.raises(SspError, match=r"component Controller: step size 0.00012 s"):
         ssp.read(ssp_folder)
 
 
 def test_step_override_not_a_multiple(system_ssp):
-    with pytest.raises(CosimError, match=r"component Plant: step size 7e-05"):
+    with pytest.raises(SettingsError, match=r"component Plant: step size = 7e-05 s is not a "
+                       "whole multiple of the base step 5e-05 s"):
         Simulation(system_ssp, step_sizes={"Plant": 7e-5})
 
 
 def test_unknown_connector(ssp_folder):
     edit(ssp_folder, r'endConnector="gap\[3\]"', 'endConnector="gap[7]"')
-    with pytest.raises(ssp.SspError, match=r"Controller has no connector 'gap\[7\]'"):
+    with pytest.raises(SspError, match=r"Controller has no connector 'gap\[7\]'"):
         ssp.read(ssp_folder)
 
 
 def test_connection_between_mismatched_units(ssp_folder):
     edit(ssp_folder, r'(<ssd:Connector name="gap\[2\]" kind="output">\s*<ssc:Real unit=)"m"',
          r'\1"V"')
-    with pytest.raises(ssp.SspError,
+    with pytest.raises(SspError,
                        match=r"Plant.gap\[2\] -> Controller.gap\[2\]: unit 'V' to 'm'"):
         ssp.read(ssp_folder)
 
 
 def test_missing_fmu(ssp_folder):
     (ssp_folder / "resources" / "CurrentLoop.fmu").unlink()
-    with pytest.raises(ssp.SspError, match=r"component CurrentLoop: 'resources/CurrentLoop.fmu'"
+    with pytest.raises(SspError, match=r"component CurrentLoop: 'resources/CurrentLoop.fmu'"
                                            r" not found"):
         ssp.read(ssp_folder)
 
 
 def test_dot_slash_resource_path_is_refused(ssp_folder):
     edit(ssp_folder, r'source="resources/Plant.fmu"', 'source="./resources/Plant.fmu"')
-    with pytest.raises(ssp.SspError, match=r"component Plant: source './resources"):
+    with pytest.raises(SspError, match=r"component Plant: source './resources"):
         ssp.read(ssp_folder)
 
 
 def test_schema_violation_is_reported(ssp_folder):
     edit(ssp_folder, r"<ssd:Connections>", "<ssd:Connectionz>")
     edit(ssp_folder, r"</ssd:Connections>", "</ssd:Connectionz>")
-    with pytest.raises(ssp.SspError, match="not valid SSP 1.0"):
+    with pytest.raises(SspError, match="not valid SSP 1.0"):
         ssp.read(ssp_folder)
 
 

@@ -6,6 +6,9 @@ recorded values to a .npy file; the parent never mixes two engines' FMU librarie
 
 Recording: after initialization and then after every `every`-th base step, the listed
 variables ("Component.variable") are read through the engine's own getters.
+
+Generic: imports nothing of any model, and not even the rest of this package (the
+child process loads only the engine).
 """
 
 from __future__ import annotations
@@ -19,14 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .ssp import PARAMETER_SET_NAME
-
 
 def run_ecos(folder: str, base: float, n_ticks: int, every: int, record: list[str],
-             types: list[str]) -> dict:
-    from .ssp import read
-
-    components = list(read(folder, validate=False).components)
+             types: list[str], components: list[str], parameter_set: str) -> dict:
     # ecos always steps components in parallel (TBB); the FMUs here share one Python
     # interpreter lock, so one CPU is faster and the results are the same
     if hasattr(os, "sched_setaffinity"):
@@ -47,7 +45,7 @@ def run_ecos(folder: str, base: float, n_ticks: int, every: int, record: list[st
                     rows.append([info.time] + [g(n) for g, n in zip(getters, ids, strict=True)])
 
         sim.add_listener("maglev-cosim", Recorder())
-        if not sim.init(start_time=0.0, parameter_set=PARAMETER_SET_NAME):
+        if not sim.init(start_time=0.0, parameter_set=parameter_set):
             raise RuntimeError(f"ecos: init failed: {EcosLib.get_last_error()}")
         rows.append([sim.get_time()] + [g(n) for g, n in zip(getters, ids, strict=True)])
         start = time.perf_counter()
@@ -64,7 +62,7 @@ def run_ecos(folder: str, base: float, n_ticks: int, every: int, record: list[st
 
 
 def run_libcosim(folder: str, base: float, n_ticks: int, every: int, record: list[str],
-                 types: list[str]) -> dict:
+                 types: list[str], components: list[str], parameter_set: str) -> dict:
     from libcosimpy import _internal
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
@@ -130,11 +128,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--every", type=int, default=1)
     ap.add_argument("--record", required=True,
                     help="JSON list of [Component.variable, FMI type]")
+    ap.add_argument("--components", required=True, help="JSON list of component names")
+    ap.add_argument("--parameter-set", required=True, help="name of the parameter sets")
     ap.add_argument("--out", required=True, help=".npy for the rows; .json beside it")
     a = ap.parse_args(argv)
     pairs = json.loads(a.record)
     res = ENGINES[a.engine](a.folder, a.base_step, a.ticks, a.every,
-                            [p[0] for p in pairs], [p[1] for p in pairs])
+                            [p[0] for p in pairs], [p[1] for p in pairs],
+                            json.loads(a.components), a.parameter_set)
     np.save(a.out, np.asarray(res["rows"], dtype=float))
     Path(a.out).with_suffix(".json").write_text(json.dumps(
         {"wall": res["wall"], "steps": res["steps"]}))

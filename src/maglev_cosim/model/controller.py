@@ -16,14 +16,15 @@ Per sample k (period Ts, see sampling.py for when inputs are read and outputs sh
    what the limit leaves and never beyond;
 4. the mode currents back to the coils by eq. 11:
    ``i_ref[n] = I_bias + i_z + sgn(y_n) i_alpha + sgn(x_n) i_beta``, each limited
-   to [0, I_max].
+   to [0, i_ref_max].
 """
 
 from __future__ import annotations
 
 import math
 
-from .interface import CONTROLLER
+from .controller_interface import CONTROLLER
+from .declaration import INPUT, names
 from .sampling import SampledBlock, clamp
 
 # sgn(y_n), sgn(x_n) of the magnets (-a, +b), (-a, -b), (+a, +b), (+a, -b)
@@ -60,13 +61,17 @@ def currents_to_modes(i: list[float]) -> tuple[float, float, float, float]:
 
 
 class Controller(SampledBlock):
-    """Inputs u: gap[1..4], z_cmd, alpha_cmd, beta_cmd.  Outputs: i_ref[1..4], z_ref,
-    z_est, alpha_est, beta_est, i_z, i_alpha, i_beta."""
+    """Inputs gap[1..4], z_cmd, alpha_cmd, beta_cmd; outputs i_ref[1..4], z_ref, z_est,
+    alpha_est, beta_est, i_z, i_alpha, i_beta."""
 
     interface = CONTROLLER
+    computes = names("i_ref") + ("z_ref", "z_est", "alpha_est", "beta_est",
+                                 "i_z", "i_alpha", "i_beta")
 
     def configure(self) -> None:
         p = self.p
+        self._ig = self.interface.slots(INPUT, names("gap"))
+        self._icmd = self.interface.slots(INPUT, ("z_cmd", "alpha_cmd", "beta_cmd"))
         ts, w = p["Ts"], p["w_ref"]
         e = math.exp(-w * ts)
         # exact transition matrix of x1' = x2, x2' = w^2 (r - x1) - 2 w x2
@@ -83,8 +88,12 @@ class Controller(SampledBlock):
         self._xi = [0.0, 0.0, 0.0]  # integrators [A]
         self._xf = [0.0, 0.0, 0.0]  # derivative filter states (filtered measurement)
 
+    def _gaps(self) -> list[float]:
+        u, ig = self.u, self._ig
+        return [u[ig[0]], u[ig[1]], u[ig[2]], u[ig[3]]]
+
     def initial_outputs(self) -> list[float]:
-        z, al, be = gaps_to_modes(self.u[0:4], self.p["a"], self.p["b"])
+        z, al, be = gaps_to_modes(self._gaps(), self.p["a_model"], self.p["b_model"])
         return [0.0] * 4 + [z, z, al, be, 0.0, 0.0, 0.0]
 
     def dynamic_state(self) -> tuple:
@@ -96,7 +105,8 @@ class Controller(SampledBlock):
 
     def compute(self) -> list[float]:
         u, p = self.u, self.p
-        meas = gaps_to_modes(u[0:4], p["a"], p["b"])
+        meas = gaps_to_modes(self._gaps(), p["a_model"], p["b_model"])
+        z_cmd, alpha_cmd, beta_cmd = (u[k] for k in self._icmd)
         if not self._started:
             self._pre = [meas[0], 0.0]
             self._xf = list(meas)
@@ -104,9 +114,9 @@ class Controller(SampledBlock):
         # prefilter: output at this sample, then advance with the held command
         z_ref = self._pre[0]
         (f11, f12), (f21, f22) = self._phi
-        d1, d2 = self._pre[0] - u[4], self._pre[1]
-        self._pre = [u[4] + f11 * d1 + f12 * d2, f21 * d1 + f22 * d2]
-        refs = (z_ref, u[5], u[6])
+        d1, d2 = self._pre[0] - z_cmd, self._pre[1]
+        self._pre = [z_cmd + f11 * d1 + f12 * d2, f21 * d1 + f22 * d2]
+        refs = (z_ref, alpha_cmd, beta_cmd)
         out = []
         for j in range(3):
             kp, ki_ts, kd_tf, a_f, lim = self._loops[j]
@@ -125,5 +135,5 @@ class Controller(SampledBlock):
                 v = kp * e + xi + d
             self._xi[j] = xi
             out.append(clamp(v, -lim, lim))
-        i_ref = [clamp(x, 0.0, p["I_max"]) for x in allocate(p["I_bias"], *out)]
+        i_ref = [clamp(x, 0.0, p["i_ref_max"]) for x in allocate(p["I_bias"], *out)]
         return i_ref + [z_ref, meas[0], meas[1], meas[2]] + out

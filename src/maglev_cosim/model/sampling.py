@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import math
 
-from .interface import BlockInterface, check_parameters
-from .params import ModelError
+from ..errors import ModelError
+from .declaration import OUTPUT, BlockInterface, check_parameters
 
 # Instants closer than this fraction of Ts count as equal (float communication points).
 _EPS = 1e-6
@@ -22,23 +22,37 @@ MAX_SAMPLES = 50_000  # per step: a larger step is refused, not run for hours
 
 
 class SampledBlock:
-    """Base of the controller and the current loop: inputs in `u`, `step(t, dt)`, `outputs()`."""
+    """Base of the controller and the current loop: inputs in `u`, `step(t, dt)`,
+    `outputs()`, both in the declared order of `interface` (subclasses find their
+    signals there by name)."""
 
     interface: BlockInterface
+    # the outputs `compute` and `initial_outputs` return, in that order
+    computes: tuple[str, ...]
 
     def __init__(self, parameters: dict[str, float] | None = None) -> None:
-        self.p = check_parameters(self.interface, dict(parameters or {}))
-        self._inputs = [v.name for v in self.interface.inputs]
-        self.u = [v.start for v in self.interface.inputs]
+        itf = self.interface
+        self.p = check_parameters(itf, dict(parameters or {}))
+        self._inputs = [v.name for v in itf.inputs]
+        self.u = [v.start for v in itf.inputs]
+        self._n_out = len(itf.outputs)
+        self._out_slots = itf.slots(OUTPUT, self.computes)
         self.configure()
         self.reset()
+
+    def _place(self, values: list[float]) -> list[float]:
+        """`computes`-ordered values as a list in the declared output order."""
+        y = [0.0] * self._n_out
+        for k, v in zip(self._out_slots, values, strict=True):
+            y[k] = v
+        return y
 
     def configure(self) -> None:
         """Derive constants from `p`; called again after tunable parameters change."""
 
     def reset(self) -> None:
         self.k = 0  # index of the next sample
-        self.y = self.initial_outputs()
+        self.y = self._place(self.initial_outputs())
         self._pending: list[tuple[int, list[float]]] = []
         self.reset_state()
 
@@ -50,11 +64,13 @@ class SampledBlock:
         """Reset the block's own dynamic state."""
 
     def initial_outputs(self) -> list[float]:
-        """Outputs visible before the first computed sample becomes visible."""
+        """Outputs visible before the first computed sample becomes visible (`computes`
+        order)."""
         raise NotImplementedError
 
     def compute(self) -> list[float]:
-        """One sample: read `u`, update the state, return the outputs to show one period later."""
+        """One sample: read `u`, update the state, return the outputs to show one period
+        later (`computes` order)."""
         raise NotImplementedError
 
     def set_parameter(self, name: str, value: float) -> None:
@@ -99,7 +115,7 @@ class SampledBlock:
         while self.k < t_end - _EPS:
             if before is None:
                 before = (self.k, self.y, list(self._pending), self.dynamic_state())
-            y = self.compute()
+            y = self._place(self.compute())
             bad = [] if math.isfinite(sum(y)) else [  # (a sum can also overflow)
                 (v.name, x) for v, x in zip(self.interface.outputs, y, strict=False)
                 if not math.isfinite(x)]

@@ -15,14 +15,12 @@ Physics (ems-vehicle.md):
   couples the mass matrix ``[[M, M y_cg, M x_cg], [M y_cg, J_alpha, 0],
   [M x_cg, 0, J_beta]]`` (J about the axes through the centre, products of
   inertia neglected);
-* rigid, one-sided, perfectly inelastic stops at the four nominal magnet points:
-  the landing skids hold each point's gap at most ``gap_land``, the catcher at
-  least ``gap_min``.  Contact forces come from a small linear complementarity
-  problem (LCP) solved by enumeration, impacts from the same LCP on velocities,
-  and impact instants are located inside the step by bisection, so there is no
-  penetration and no bouncing.  Resting on three or four skids the position is
-  exact: z = gap_land, alpha = beta = 0.  The rail irregularity changes the
-  magnetic gaps only, not the stops.
+* rigid, one-sided, perfectly inelastic stops at the four nominal magnet points
+  (contact.py): the landing skids hold each point's gap at most ``gap_land``,
+  the catcher at least ``gap_min``; impact instants are located inside the step
+  by bisection, so there is no penetration and no bouncing.  Resting on three or
+  four skids the position is exact: z = gap_land, alpha = beta = 0.  The rail
+  irregularity changes the magnetic gaps only, not the stops.
 
 Integration: classical RK4 with a fixed internal step h = dt / ceil(dt / h_max)
 inside each communication step dt.  Bound on h_max: with the inputs held, the
@@ -38,15 +36,13 @@ step's zero-order hold, whatever step size the master uses.
 from __future__ import annotations
 
 import math
-from itertools import combinations
 
-from . import params as _params
-from .interface import PLANT, check_parameters
-from .params import ModelError
+from ..errors import ModelError, ParameterError
+from . import magnet
+from .contact import TOL_POS, Stops, solve
+from .declaration import INPUT, OUTPUT, BlockInterface, check_parameters, names
+from .plant_interface import PLANT
 
-_TOL_POS = 1e-12  # m: a stop point this close to its stop is on it
-_TOL_VEL = 1e-9  # m/s: ... and not moving away faster than this is in contact
-_TOL_LCP = 1e-9  # relative tolerance of the complementarity conditions
 _INF = math.inf
 MAX_SUBSTEPS = 50_000  # per doStep: a larger step is refused, not run for hours
 
@@ -55,65 +51,46 @@ class _GapError(ModelError):
     """A magnetic gap <= 0: beyond the catcher in a trial step, or a rail input too large."""
 
 
-def _solve(a: list[list[float]], b: list[float]) -> list[float] | None:
-    """Solve a small dense system by Gaussian elimination; None if singular."""
-    n = len(b)
-    m = [row[:] + [b[k]] for k, row in enumerate(a)]
-    scale = max((abs(x) for row in a for x in row), default=0.0) or 1.0
-    for c in range(n):
-        piv = max(range(c, n), key=lambda r: abs(m[r][c]))
-        if abs(m[piv][c]) <= 1e-12 * scale:
-            return None
-        m[c], m[piv] = m[piv], m[c]
-        for r in range(c + 1, n):
-            f = m[r][c] / m[c][c]
-            if f:
-                for k in range(c, n + 1):
-                    m[r][k] -= f * m[c][k]
-    x = [0.0] * n
-    for r in range(n - 1, -1, -1):
-        x[r] = (m[r][n] - sum(m[r][k] * x[k] for k in range(r + 1, n))) / m[r][r]
-    return x
-
-
 class Plant:
-    """The vehicle.  Set inputs in `u` (declared order), call `step(dt)`, read `outputs()`."""
+    """The vehicle.  Set inputs in `u` (declared order), call `step(t, dt)`, read
+    `outputs()` (declared order).  Signals are found by name in `interface`."""
 
-    interface = PLANT
+    interface: BlockInterface = PLANT
 
     def __init__(self, parameters: dict[str, float] | None = None) -> None:
-        p = check_parameters(PLANT, dict(parameters or {}))
+        itf = self.interface
+        p = check_parameters(itf, dict(parameters or {}))
         if not p["gap_min"] < p["gap_land"]:
-            raise _params.ParameterError(
-                "Plant", "gap_min", p["gap_min"],
-                f"must be below gap_land = {p['gap_land']!r} m")
+            raise ParameterError("Plant", "gap_min", p["gap_min"],
+                                 f"must be below gap_land = {p['gap_land']!r} m")
         self.p = p
-        self._inputs = [v.name for v in PLANT.inputs]
-        self.u = [v.start for v in PLANT.inputs]
+        self._inputs = [v.name for v in itf.inputs]
+        self.u = [v.start for v in itf.inputs]
+        self._iv = itf.slots(INPUT, names("v"))
+        self._ir = itf.slots(INPUT, names("rail"))
+        self._iload = itf.slots(INPUT, ("F_ext", "T_alpha", "T_beta"))
+        self._n_out = len(itf.outputs)
+        self._out_slots = itf.slots(OUTPUT, names("gap") + names("i") + ("z", "alpha", "beta")
+                                    + names("F") + names("contact"))
         a, b = p["a"], p["b"]
         xs, ys = (-a, -a, a, a), (b, -b, b, -b)
-        k = _params.force_constant(p)
+        k = magnet.force_constant(p)
         self._k = [k * (1.0 + p[f"dk[{n}]"]) for n in range(1, 5)]
         # magnet (gap sensor) positions, with placement errors
         self._xm = [xs[n] + p[f"dx[{n + 1}]"] for n in range(4)]
         self._ym = [ys[n] + p[f"dy[{n + 1}]"] for n in range(4)]
-        # stop points at the nominal magnet positions: rows of the gap map G q
-        self._gs = [(1.0, ys[n], xs[n]) for n in range(4)]
         m, xc, yc = p["M"], p["x_cg"], p["y_cg"]
         mass = [[m, m * yc, m * xc], [m * yc, p["J_alpha"], 0.0], [m * xc, 0.0, p["J_beta"]]]
-        minv = [_solve(mass, [1.0 if r == c else 0.0 for r in range(3)]) for c in range(3)]
+        minv = [solve(mass, [1.0 if r == c else 0.0 for r in range(3)]) for c in range(3)]
         if any(col is None for col in minv):
-            raise _params.ParameterError("Plant", "x_cg", xc,
-                                         "makes the mass matrix singular (check y_cg too)")
+            raise ParameterError("Plant", "x_cg", xc,
+                                 "makes the mass matrix singular (check y_cg too)")
         self._minv = [[minv[c][r] for c in range(3)] for r in range(3)]  # type: ignore[index]
         self._qg = (m * p["g"], m * p["g"] * yc, m * p["g"] * xc)
-        # Minv G^T for each stop point, and G Minv G^T (the contact compliance)
-        self._mg = [self._mv(gs) for gs in self._gs]
-        self._w = [[sum(self._gs[r][c] * self._mg[s][c] for c in range(3)) for s in range(4)]
-                   for r in range(4)]
-        self._lim = {1: p["gap_land"], -1: p["gap_min"]}
+        # stop points at the nominal magnet positions
+        self.stops = Stops([(1.0, ys[n], xs[n]) for n in range(4)], p["gap_land"],
+                           p["gap_min"], self._mv, a, b)
         self._l_leak, self._r = p["L_leak"], p["R"]
-        self._solves: dict[tuple, list[list[float]] | None] = {}
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -121,10 +98,10 @@ class Plant:
         """Back to the initial state given by z0, alpha0, beta0 (coils without current)."""
         p = self.p
         self.q = [p["z0"], p["alpha0"], p["beta0"]]
-        for n, gs in enumerate(self._gs):
-            gap = gs[0] * self.q[0] + gs[1] * self.q[1] + gs[2] * self.q[2]
-            if not p["gap_min"] - _TOL_POS <= gap <= p["gap_land"] + _TOL_POS:
-                raise _params.ParameterError(
+        for n in range(4):
+            gap = self.stops.gap(self.q, n)
+            if not p["gap_min"] - TOL_POS <= gap <= p["gap_land"] + TOL_POS:
+                raise ParameterError(
                     "Plant", "z0", p["z0"],
                     f"with alpha0 = {p['alpha0']!r}, beta0 = {p['beta0']!r} puts stop point "
                     f"{n + 1} at gap {gap!r} m, outside [gap_min, gap_land]")
@@ -148,76 +125,11 @@ class Plant:
         mi = self._minv
         return [mi[r][0] * v[0] + mi[r][1] * v[1] + mi[r][2] * v[2] for r in range(3)]
 
-    def _phi(self, q: list[float], n: int, s: int) -> float:
-        """Signed stop distance of point n against side s (skid +1, catcher -1); > 0 penetrates."""
-        gs = self._gs[n]
-        return s * (gs[0] * q[0] + gs[1] * q[1] + gs[2] * q[2] - self._lim[s])
-
-    def _phid(self, qd: list[float], n: int, s: int) -> float:
-        gs = self._gs[n]
-        return s * (gs[0] * qd[0] + gs[1] * qd[1] + gs[2] * qd[2])
-
-    def _compliance_inv(self, active: tuple) -> list[list[float]] | None:
-        inv = self._solves.get(active, False)
-        if inv is False:
-            a = [[sn * sm * self._w[n][m] for (m, sm) in active] for (n, sn) in active]
-            cols = [_solve(a, [1.0 if r == c else 0.0 for r in range(len(a))])
-                    for c in range(len(a))]
-            inv = None if any(c is None for c in cols) else \
-                [[cols[c][r] for c in range(len(a))] for r in range(len(a))]  # type: ignore
-            self._solves[active] = inv
-        return inv  # type: ignore[return-value]
-
-    def _lcp(self, cand: tuple, b: dict) -> tuple[tuple, list[float]]:
-        """Contact set and multipliers: w_j = b_j - sum_k A_jk x_k <= 0, x >= 0, x w = 0."""
-        scale = max((abs(v) for v in b.values()), default=0.0) or 1.0
-        # largest sets first: a body resting on three or four stops is then pinned
-        for size in range(len(cand), -1, -1):
-            for act in combinations(cand, size):
-                inv = self._compliance_inv(act) if act else []
-                if inv is None:
-                    continue
-                x = [sum(inv[r][c] * b[act[c]] for c in range(size)) for r in range(size)]
-                if any(xi < -_TOL_LCP * scale for xi in x):
-                    continue
-                ok = True
-                for j in cand:
-                    if j in act:
-                        continue
-                    n, sn = j
-                    wj = b[j] - sum(sn * sm * self._w[n][m] * x[c]
-                                    for c, (m, sm) in enumerate(act))
-                    if wj > _TOL_LCP * scale:
-                        ok = False
-                        break
-                if ok:
-                    return act, x
-        raise ModelError("Plant: contact problem has no solution (inconsistent stops)")
-
-    def _candidates(self) -> tuple:
-        """Stop points on a stop and not moving away from it."""
-        z, al, be = self.q
-        vz, va, vb = self.qd
-        land, low = self._lim[1], self._lim[-1]
-        out = []
-        for n, (_, y, x) in enumerate(self._gs):
-            g = z + y * al + x * be
-            if g - land > -_TOL_POS and vz + y * va + x * vb > -_TOL_VEL:
-                out.append((n, 1))
-            elif low - g > -_TOL_POS and -(vz + y * va + x * vb) > -_TOL_VEL:
-                out.append((n, -1))
-        return tuple(out)
-
     def _rhs(self, q: list[float], qd: list[float], lam: list[float], active: tuple):
         a = self._accel_free(q[0], q[1], q[2], lam[0], lam[1], lam[2], lam[3])
         acc, dlam = list(a[:3]), list(a[3:])
         if active:
-            inv = self._compliance_inv(active)
-            b = [self._phid(acc, n, s) for (n, s) in active]
-            x = [sum(inv[r][c] * b[c] for c in range(len(b))) for r in range(len(b))]
-            for (n, s), xi in zip(active, x, strict=True):
-                mg = self._mg[n]
-                acc = [acc[c] - s * xi * mg[c] for c in range(3)]
+            acc = self.stops.constrain(acc, active)
         return qd, acc, dlam
 
     def _accel_free(self, z: float, al: float, be: float, l1: float, l2: float, l3: float,
@@ -226,13 +138,14 @@ class Plant:
         scalars (the hot path)."""
         u, k, xm, ym = self.u, self._k, self._xm, self._ym
         l_leak, r = self._l_leak, self._r
-        qz, qa, qb = self._qg[0] + u[4], self._qg[1] + u[5], self._qg[2] + u[6]
+        iv, ir, (i_f, i_ta, i_tb) = self._iv, self._ir, self._iload
+        qz, qa, qb = self._qg[0] + u[i_f], self._qg[1] + u[i_ta], self._qg[2] + u[i_tb]
         out = []
         for n, lam in ((0, l1), (1, l2), (2, l3), (3, l4)):
-            gap = z + ym[n] * al + xm[n] * be + u[7 + n]
+            gap = z + ym[n] * al + xm[n] * be + u[ir[n]]
             if not gap > 0.0:
                 raise _GapError(f"Plant: gap[{n + 1}] = {gap!r} m is not positive "
-                                f"(rail[{n + 1}] = {u[7 + n]!r} m)")
+                                f"(rail[{n + 1}] = {u[ir[n]]!r} m)")
             kn = k[n]
             i = lam / (l_leak + 2.0 * kn / gap)
             f = kn * i * i / (gap * gap)
@@ -241,7 +154,7 @@ class Plant:
             qz -= f
             qa -= ym[n] * f
             qb -= xm[n] * f
-            d = u[n] - r * i
+            d = u[iv[n]] - r * i
             out.append(0.0 if (lam <= 0.0 and d < 0.0) else d)
         m = self._minv
         return (m[0][0] * qz + m[0][1] * qa + m[0][2] * qb,
@@ -325,70 +238,18 @@ class Plant:
         return out[0], out[1], out[2]
 
     def _project(self) -> None:
-        """Put the points of the active set exactly on their stops (positions and velocities)."""
-        act = self.active
-        if not act:
-            return
-        pts = {n for n, _ in act}
-        if len(pts) >= 3:
-            # fully supported: the pose follows exactly from the stop heights (eq. 10)
-            g = [None] * 4
-            for n, s in act:
-                g[n] = self._lim[s]
-            if g[3] is None:
-                g[3] = g[1] + g[2] - g[0]
-            elif g[0] is None:
-                g[0] = g[1] + g[2] - g[3]
-            elif g[1] is None:
-                g[1] = g[0] + g[3] - g[2]
-            elif g[2] is None:
-                g[2] = g[0] + g[3] - g[1]
-            a, b = self.p["a"], self.p["b"]
-            self.q = [(g[0] + g[1] + g[2] + g[3]) / 4.0, (g[0] - g[1] + g[2] - g[3]) / (4.0 * b),
-                      (-g[0] - g[1] + g[2] + g[3]) / (4.0 * a)]
-            self.qd = [0.0, 0.0, 0.0]
-            return
-        inv = self._compliance_inv(act)
-        for vec, err in ((self.q, [self._phi(self.q, n, s) for n, s in act]),
-                         (self.qd, [self._phid(self.qd, n, s) for n, s in act])):
-            x = [sum(inv[r][c] * err[c] for c in range(len(err))) for r in range(len(err))]
-            for (n, s), xi in zip(act, x, strict=True):
-                mg = self._mg[n]
-                for c in range(3):
-                    vec[c] -= s * xi * mg[c]
+        self.q, self.qd = self.stops.project(self.q, self.qd, self.active)
 
     def _update_contacts(self) -> None:
         """Contact set for the next interval from the acceleration LCP."""
-        cand = self._candidates()
+        cand = self.stops.candidates(self.q, self.qd)
         if not cand:
             self.active = ()
             return
         q, lam = self.q, self.lam
         acc = self._accel_free(q[0], q[1], q[2], lam[0], lam[1], lam[2], lam[3])[:3]
-        act, _ = self._lcp(cand, {j: self._phid(acc, *j) for j in cand})
+        act, _ = self.stops.lcp(cand, {j: self.stops.phid(acc, *j) for j in cand})
         self.active = act
-
-    def _impact(self) -> None:
-        """Perfectly inelastic impact on the stops the body is at."""
-        cand = tuple((n, s) for n in range(4) for s in (1, -1)
-                     if self._phi(self.q, n, s) > -_TOL_POS)
-        b = {j: self._phid(self.qd, *j) for j in cand}
-        act, x = self._lcp(cand, b)
-        for (n, s), xi in zip(act, x, strict=True):
-            mg = self._mg[n]
-            self.qd = [self.qd[c] - s * xi * mg[c] for c in range(3)]
-
-    def _max_penetration(self, q: list[float], active: tuple) -> float:
-        z, al, be = q
-        land, low = self._lim[1], self._lim[-1]
-        worst = -math.inf
-        for n, (_, y, x) in enumerate(self._gs):
-            g = z + y * al + x * be
-            if (n, 1) not in active and g - land > worst:
-                worst = g - land
-            if (n, -1) not in active and low - g > worst:
-                worst = low - g
-        return worst
 
     def _substep(self, h: float) -> None:
         remaining = h
@@ -399,7 +260,7 @@ class Plant:
             except _GapError:
                 # a trial stage went through the catcher (large steps): locate the impact
                 q1 = None
-            if q1 is not None and self._max_penetration(q1, act) <= _TOL_POS:
+            if q1 is not None and self.stops.max_penetration(q1, act) <= TOL_POS:
                 self.q, self.qd, self.lam = q1, v1, l1
                 self._project()
                 self._update_contacts()
@@ -409,7 +270,7 @@ class Plant:
                 mid = 0.5 * (lo + hi)
                 try:
                     qm = self._rk4(mid * remaining, act)[0]
-                    through = self._max_penetration(qm, act) > 0.0
+                    through = self.stops.max_penetration(qm, act) > 0.0
                 except _GapError:
                     through = True
                 if through:
@@ -418,10 +279,9 @@ class Plant:
                     lo = mid
             self.q, self.qd, self.lam = self._rk4(hi * remaining, act)
             remaining *= 1.0 - hi
-            self.active = tuple(sorted(set(act) | {
-                (n, s) for n in range(4) for s in (1, -1) if self._phi(self.q, n, s) > 0.0}))
+            self.active = tuple(sorted(set(act) | set(self.stops.penetrated(self.q))))
             self._project()
-            self._impact()
+            self.qd = self.stops.impact(self.q, self.qd)
             self._update_contacts()
             self._project()
             if remaining <= 0.0:
@@ -469,8 +329,8 @@ class Plant:
 
     def gaps(self, q: list[float] | None = None) -> list[float]:
         q = self.q if q is None else q
-        u = self.u
-        return [q[0] + self._ym[n] * q[1] + self._xm[n] * q[2] + u[7 + n] for n in range(4)]
+        u, ir = self.u, self._ir
+        return [q[0] + self._ym[n] * q[1] + self._xm[n] * q[2] + u[ir[n]] for n in range(4)]
 
     def currents(self) -> list[float]:
         gaps = self.gaps()
@@ -491,22 +351,15 @@ class Plant:
 
     def contacts(self) -> list[int]:
         """Per stop point: 1 on the skid, -1 on the catcher, 0 free."""
-        out = []
-        for n in range(4):
-            if self._phi(self.q, n, 1) > -_TOL_POS:
-                out.append(1)
-            elif self._phi(self.q, n, -1) > -_TOL_POS:
-                out.append(-1)
-            else:
-                out.append(0)
-        return out
+        return self.stops.contacts(self.q)
 
     def outputs(self) -> list[float]:
-        """Outputs in declared order: gap[1..4], i[1..4], z, alpha, beta, F[1..4], contact[1..4].
-
-        (`steps` is the FMU wrapper's.)
-        """
+        """All declared outputs in declared order (`steps` is the FMU wrapper's: 0 here)."""
         gaps = self.gaps()
         cur = self.currents()
         forces = [self._k[n] * cur[n] * cur[n] / (gaps[n] * gaps[n]) for n in range(4)]
-        return gaps + cur + list(self.q) + forces + self.contacts()
+        values = gaps + cur + list(self.q) + forces + self.contacts()
+        y = [0.0] * self._n_out
+        for k, v in zip(self._out_slots, values, strict=True):
+            y[k] = v
+        return y

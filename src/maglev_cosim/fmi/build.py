@@ -1,15 +1,23 @@
-"""Build the three FMUs from their Python sources with PythonFMU.
+"""Build FMUs from Python entry modules with PythonFMU.
 
-Each FMU carries the library modules it needs under a package name private to
-that FMU (``ems_<block>_<hash>``, the hash over the bundled sources), and its
-entry module gets the same suffix.  PythonFMU runs every FMU in the host's one
-interpreter and imports by module name, so without this two FMUs with
-same-named modules would share one copy, and an FMU loaded into a process that
-has already imported ``maglev_cosim`` would silently run the host's copy.
+An entry module (``fmus/<block>/<block>_fmu.py``) names a block's interface and
+model class on `BlockSlave`.  The library modules it needs are found by following
+its imports inside ``maglev_cosim`` (nothing is listed by hand); each must import
+only the standard library, pythonfmu or other bundled modules, so the FMU runs in
+any host with a Python.  They are bundled under a package name private to that
+FMU (``ems_<block>_<hash>``, the hash over the bundled sources), and the entry
+module gets the same suffix: PythonFMU runs every FMU in the host's one
+interpreter and imports by module name, so without this two FMUs with same-named
+modules would share one copy, and an FMU loaded into a process that has already
+imported ``maglev_cosim`` would silently run the host's copy.
+
+May import: the standard library, pythonfmu and fmpy (build time only) and
+``maglev_cosim.errors``.  It knows no block: the application lists them.
 """
 
 from __future__ import annotations
 
+import ast
 import hashlib
 import re
 import shutil
@@ -17,29 +25,100 @@ import subprocess
 import sys
 import tempfile
 import zipfile
-from dataclasses import dataclass
+from collections.abc import Iterable
+from dataclasses import dataclass, field
 from pathlib import Path
 
-LIBRARY = Path(__file__).resolve().parent
+from ..errors import BuildError
+
+PACKAGE = Path(__file__).resolve().parents[1]  # the maglev_cosim folder
+PACKAGE_NAME = PACKAGE.name
+# what bundled code may import besides itself
+_ALLOWED = set(sys.stdlib_module_names) | {"pythonfmu", "__future__"}
 
 
 @dataclass(frozen=True)
 class FmuSpec:
-    name: str  # model name and file name: build/<name>.fmu
-    folder: str  # fmus/<folder>/
-    script: str  # entry module in that folder
-    modules: tuple[str, ...]  # library modules bundled
+    name: str  # model name and file name: <out>/<name>.fmu
+    entry: Path  # the PythonFMU entry module (defines class <name>)
+    documentation: tuple[Path, ...] = field(default=())  # files for documentation/
 
 
-_COMMON = ("params", "design", "interface", "units", "model_description", "fmi_slave")
+def _module_file(dotted: str) -> Path | None:
+    """The file of a module of this package (`maglev_cosim.x.y`), or None."""
+    parts = dotted.split(".")
+    if parts[0] != PACKAGE_NAME:
+        return None
+    base = PACKAGE.joinpath(*parts[1:])
+    if (base / "__init__.py").exists():
+        return base / "__init__.py"
+    if base.with_suffix(".py").exists():
+        return base.with_suffix(".py")
+    return None
 
-FMUS = (
-    FmuSpec("Plant", "plant", "plant_fmu.py", _COMMON + ("plant",)),
-    FmuSpec("Controller", "controller", "controller_fmu.py",
-            _COMMON + ("sampling", "controller")),
-    FmuSpec("CurrentLoop", "current_loop", "current_loop_fmu.py",
-            _COMMON + ("sampling", "current_loop")),
-)
+
+def _dotted(path: Path) -> str:
+    rel = path.relative_to(PACKAGE.parent).with_suffix("")
+    parts = list(rel.parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def _imports(path: Path) -> Iterable[tuple[str, int]]:
+    """(absolute module name, line) of every import in a file; `from x import y` also
+    yields x.y, which is a module where y is one."""
+    tree = ast.parse(path.read_text(), str(path))
+    if path.is_relative_to(PACKAGE):
+        here = _dotted(path).split(".")
+        pkg = here if path.name == "__init__.py" else here[:-1]
+    else:  # an entry module: its absolute imports are what counts
+        pkg = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for a in node.names:
+                yield a.name, node.lineno
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = pkg[:len(pkg) - node.level + 1]
+                mod = ".".join(base + ([node.module] if node.module else []))
+            else:
+                mod = node.module or ""
+            yield mod, node.lineno
+            for a in node.names:
+                yield f"{mod}.{a.name}", node.lineno
+
+
+def bundled_modules(entry: Path) -> list[Path]:
+    """Every module of this package that `entry` needs, with the packages' __init__.py
+    on their way; refuses one that imports a third-party package."""
+    found: dict[Path, None] = {}
+    todo = [entry]
+    seen = set()
+    while todo:
+        path = todo.pop()
+        if path in seen:
+            continue
+        seen.add(path)
+        for mod, line in _imports(path):
+            top = mod.split(".")[0]
+            if top == PACKAGE_NAME:
+                f = _module_file(mod)
+                if f is None:
+                    continue  # a name imported from a module, not a module
+                parts = mod.split(".")
+                for k in range(1, len(parts)):  # the packages it lives in
+                    init = _module_file(".".join(parts[:k]))
+                    if init is not None and init.name == "__init__.py":
+                        found.setdefault(init)
+                        todo.append(init)
+                found.setdefault(f)
+                todo.append(f)
+            elif top not in _ALLOWED and path != entry:
+                raise BuildError(f"{path.relative_to(PACKAGE.parent)} line {line} imports "
+                                 f"{mod!r}: code bundled into an FMU may import only the "
+                                 "standard library and pythonfmu")
+    return sorted(found, key=lambda p: p.relative_to(PACKAGE).as_posix())
 
 
 # PythonFMU 0.7.0 re-executes the entry module at every instantiation and then drops one
@@ -53,45 +132,51 @@ __import__("{pkg}.fmu_entry").fmu_entry.GLOBALS_REFS.append(globals())
 _ENTRY_FOOTER = """
 
 # build_fmus.py: references that balance PythonFMU 0.7.0's extra Py_DECREF of the entry
-# module's globals at every instantiation (see maglev_cosim/build.py)
+# module's globals at every instantiation (see maglev_cosim/fmi/build.py)
 GLOBALS_REFS: list = []
 """
 
 
-def private_name(spec: FmuSpec, fmus_root: Path) -> str:
+def _slug(name: str) -> str:
+    return re.sub(r"(?<!^)(?=[A-Z])", "_", name).lower()
+
+
+def private_name(spec: FmuSpec) -> str:
     """The package name private to this FMU build: changes whenever its code changes."""
     h = hashlib.sha256()
-    for m in spec.modules:
-        h.update((LIBRARY / f"{m}.py").read_bytes())
-    h.update((fmus_root / spec.folder / spec.script).read_bytes())
+    for path in bundled_modules(spec.entry):
+        h.update(path.relative_to(PACKAGE).as_posix().encode())
+        h.update(path.read_bytes())
+    h.update(spec.entry.read_bytes())
     h.update((_ENTRY + _ENTRY_FOOTER).encode())
-    return f"ems_{spec.folder}_{h.hexdigest()[:10]}"
+    return f"ems_{_slug(spec.name)}_{h.hexdigest()[:10]}"
 
 
-def build_fmu(spec: FmuSpec, fmus_root: Path, out_dir: Path) -> Path:
+def build_fmu(spec: FmuSpec, out_dir: Path) -> Path:
     from pythonfmu import FmuBuilder  # build-time dependency only
 
-    pkg = private_name(spec, fmus_root)
-    src_dir = fmus_root / spec.folder
+    pkg = private_name(spec)
     with tempfile.TemporaryDirectory(prefix=f"build_{spec.name}_") as tmp:
         stage = Path(tmp)
         lib = stage / pkg
-        lib.mkdir()
+        for path in bundled_modules(spec.entry):
+            dest = lib / path.relative_to(PACKAGE)
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(path, dest)
         (lib / "__init__.py").write_text(f'"""Library bundled into {spec.name}.fmu."""\n')
-        for m in spec.modules:
-            shutil.copy2(LIBRARY / f"{m}.py", lib / f"{m}.py")
-        code = (src_dir / spec.script).read_text()
+        code = spec.entry.read_text()
         (lib / "fmu_entry.py").write_text(re.sub(r"\bmaglev_cosim\b", pkg, code)
                                           + _ENTRY_FOOTER)
         # PythonFMU executes the entry module again at every instantiation: let that be a
         # cached import, not a new class each time (which it would keep: memory per instance)
-        script = stage / f"{Path(spec.script).stem}_{pkg.rsplit('_', 1)[1]}.py"
+        script = stage / f"{spec.entry.stem}_{pkg.rsplit('_', 1)[1]}.py"
         script.write_text(_ENTRY.format(pkg=pkg, cls=spec.name))
         docs = None
-        if (src_dir / "readme.md").exists():  # the FMU's documentation/: the readme only
+        if spec.documentation:
             docs = stage / "documentation"
             docs.mkdir()
-            shutil.copy2(src_dir / "readme.md", docs / "readme.md")
+            for f in spec.documentation:
+                shutil.copy2(f, docs / f.name)
         out_dir.mkdir(parents=True, exist_ok=True)
         dest = out_dir / f"{spec.name}.fmu"
         path_before = list(sys.path)
@@ -127,7 +212,8 @@ def compile_shim(dest: Path) -> Path:
            f"-I{Path(fmpy.__file__).parent / 'c-code'}", f"-I{sysconfig.get_paths()['include']}",
            f'-DSHIM_LIBPYTHON="{libpython}"', f'-DSHIM_LIBPYTHON_SONAME="{cfg("INSTSONAME")}"',
            f'-DSHIM_PYTHON_DIR="python{cfg("VERSION")}"',
-           str(LIBRARY / "native" / "fmu_shim.c"), "-o", str(dest), "-ldl", "-lpthread"]
+           str(Path(__file__).parent / "native" / "fmu_shim.c"), "-o", str(dest), "-ldl",
+           "-lpthread"]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         raise BuildError(f"compiling the FMU shim failed:\n{proc.stderr}")
@@ -193,11 +279,3 @@ def patch_pythonfmu_exit(data: bytes) -> bytes:
         raise BuildError("PythonFMU's finalizePythonInterpreter is not the code this build "
                          "knows (PythonFMU 0.7.0, linux64): refusing to patch it")
     return data[:off + 4] + b"\xc3" + data[off + 5:]  # after endbr64: ret
-
-
-class BuildError(RuntimeError):
-    """The FMUs cannot be built here: says what is missing."""
-
-
-def build_all(fmus_root: Path, out_dir: Path) -> list[Path]:
-    return [build_fmu(spec, fmus_root, out_dir) for spec in FMUS]

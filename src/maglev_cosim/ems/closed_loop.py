@@ -12,24 +12,24 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from .controller import Controller
-from .current_loop import CurrentLoop
-from .interface import BLOCKS, CONNECTIONS
-from .plant import Plant
+from ..model.controller import Controller
+from ..model.current_loop import CurrentLoop
+from ..model.plant import Plant
+from ..model.sampling import SampledBlock
+from .system import BASE_STEP, CONNECTIONS, INTERFACES, ticks
+
+MODELS = {"Plant": Plant, "Controller": Controller, "CurrentLoop": CurrentLoop}
 
 
 @dataclass
 class Schedule:
-    base_step: float = 5e-5  # s
-    ticks: dict[str, int] = field(
-        default_factory=lambda: {"Plant": 1, "CurrentLoop": 1, "Controller": 4})
+    base_step: float = BASE_STEP  # s
+    ticks: dict[str, int] = field(default_factory=ticks)
 
 
 def make_blocks(parameters: dict[str, dict[str, float]] | None = None) -> dict:
     parameters = parameters or {}
-    return {"Plant": Plant(parameters.get("Plant")),
-            "Controller": Controller(parameters.get("Controller")),
-            "CurrentLoop": CurrentLoop(parameters.get("CurrentLoop"))}
+    return {name: model(parameters.get(name)) for name, model in MODELS.items()}
 
 
 def simulate(stop_time: float, parameters: dict[str, dict[str, float]] | None = None,
@@ -45,9 +45,9 @@ def simulate(stop_time: float, parameters: dict[str, dict[str, float]] | None = 
     for key, value in (inputs or {}).items():
         name, var = key.split(".", 1)
         blk = blocks[name]
-        blk.u[[v.name for v in BLOCKS[name].inputs].index(var)] = value
-    in_idx = {n: {v.name: k for k, v in enumerate(BLOCKS[n].inputs)} for n in blocks}
-    out_idx = {n: {v.name: k for k, v in enumerate(BLOCKS[n].outputs)} for n in blocks}
+        blk.u[[v.name for v in INTERFACES[name].inputs].index(var)] = value
+    in_idx = {n: {v.name: k for k, v in enumerate(INTERFACES[n].inputs)} for n in blocks}
+    out_idx = {n: {v.name: k for k, v in enumerate(INTERFACES[n].outputs)} for n in blocks}
     wires = [(blocks[dst].u, in_idx[dst][di], src, out_idx[src][so])
              for src, so, dst, di in CONNECTIONS]
     by_dst = {n: [w for w in wires if w[0] is blocks[n].u] for n in blocks}
@@ -55,9 +55,11 @@ def simulate(stop_time: float, parameters: dict[str, dict[str, float]] | None = 
     outs = {n: b.outputs() for n, b in blocks.items()}
     for u, k, src, j in wires:
         u[k] = outs[src][j]
-    for n in ("Controller", "CurrentLoop"):
-        blocks[n].reset()
-    names = [f"{n}.{v.name}" for n in blocks for v in BLOCKS[n].outputs if v.name != "steps"]
+    for b in blocks.values():  # the sampled blocks start from their initial inputs
+        if isinstance(b, SampledBlock):
+            b.reset()
+    names = [f"{n}.{v.name}" for n in blocks for v in INTERFACES[n].outputs
+             if v.name != "steps"]
     rec: dict[str, list[float]] = {"time": [], **{k: [] for k in names}}
     n_ticks = round(stop_time / schedule.base_step)
     pub = {n: list(b.outputs()) for n, b in blocks.items()}
@@ -68,8 +70,9 @@ def simulate(stop_time: float, parameters: dict[str, dict[str, float]] | None = 
         if tick % record_every == 0:
             rec["time"].append(tick * schedule.base_step)
             for n in blocks:
-                for v, y in zip(BLOCKS[n].outputs, pub[n], strict=False):
-                    rec[f"{n}.{v.name}"].append(y)
+                for v, y in zip(INTERFACES[n].outputs, pub[n], strict=True):
+                    if v.name != "steps":  # the FMU wrapper's counter
+                        rec[f"{n}.{v.name}"].append(y)
         if tick == n_ticks:
             break
         for n in due:

@@ -7,20 +7,26 @@ its static droop Kp / (Kp + R) is left to the position loop's integrators.
 
 from __future__ import annotations
 
-from .interface import CURRENT_LOOP
+from .current_loop_interface import CURRENT_LOOP
+from .declaration import INPUT, names
 from .sampling import SampledBlock, clamp
 
 
 class CurrentLoop(SampledBlock):
-    """Inputs u: i_ref[1..4], i[1..4].  Outputs: v[1..4]."""
+    """Inputs i_ref[1..4], i[1..4]; outputs v[1..4]."""
 
     interface = CURRENT_LOOP
+    computes = names("v")
+
+    def configure(self) -> None:
+        self._ir = self.interface.slots(INPUT, names("i_ref"))
+        self._ii = self.interface.slots(INPUT, names("i"))
 
     def initial_outputs(self) -> list[float]:
         return [0.0] * 4
 
     def compute(self) -> list[float]:
-        u, p = self.u, self.p
+        u, p, ir, ii = self.u, self.p, self._ir, self._ii
         kp, v_max, i_max = p["Kp"], p["V_max"], p["I_max"]
-        return [clamp(kp * (clamp(u[n], 0.0, i_max) - u[4 + n]), -v_max, v_max)
+        return [clamp(kp * (clamp(u[ir[n]], 0.0, i_max) - u[ii[n]]), -v_max, v_max)
                 for n in range(4)]

@@ -21,7 +21,8 @@ k_i = 2 F0 / I0, stiffness k_z = 2 F0 / gap_nom at the nominal gap:
   computation delay and its zero-order hold.
 
 The model ignores aliasing (standard for a sampled loop well below Nyquist)
-and the voltage limit.  `loop_gain` is public so tests can check margins.
+and the voltage limit.  `loop_gain` is public: the margins are computed from it by
+``maglev_cosim.ems.analysis`` (with scipy, outside the FMUs).
 
 Standard library only: bundled into the Controller FMU (for its start values).
 """
@@ -32,6 +33,7 @@ import cmath
 import math
 from dataclasses import dataclass
 
+from . import magnet
 from . import params as _params
 
 MODES = ("z", "alpha", "beta")
@@ -56,9 +58,9 @@ def mode_constants(p: dict[str, float]) -> dict[str, tuple[float, float]]:
 def operating_point(p: dict[str, float]) -> tuple[float, float, float, float]:
     """(I0, k_i, k_z, L0) of one magnet at the nominal gap."""
     g0 = p["gap_nom"]
-    i0 = _params.equilibrium_current(p, g0)
+    i0 = magnet.equilibrium_current(p, g0)
     f0 = p["M"] * p["g"] / 4.0
-    return i0, 2.0 * f0 / i0, 2.0 * f0 / g0, _params.inductance(p, g0)
+    return i0, 2.0 * f0 / i0, 2.0 * f0 / g0, magnet.inductance(p, g0)
 
 
 def _hold_delay(s: complex, ts: float) -> complex:
@@ -95,29 +97,6 @@ def loop_gain(p: dict[str, float], cl: dict[str, float], ts: float, mode: str,
     return controller_response(g, ts, w) * plant_response(p, cl, mode, w)
 
 
-def phase_margin(p: dict[str, float], cl: dict[str, float], ts: float, mode: str,
-                 g: LoopGains) -> tuple[float, float]:
-    """(phase margin [deg], crossover [rad/s]) at the highest gain crossover."""
-    w_lo, w_hi = g.pole / 20.0, min(50.0 * g.wc, math.pi / ts)
-    n = 4000
-    ws = [w_lo * (w_hi / w_lo) ** (k / n) for k in range(n + 1)]
-    mags = [abs(loop_gain(p, cl, ts, mode, g, w)) for w in ws]
-    cross = [k for k in range(n) if mags[k] >= 1.0 > mags[k + 1]]
-    if not cross:
-        raise ValueError(f"{mode} loop: no gain crossover between {w_lo:g} and {w_hi:g} rad/s")
-    lo, hi = ws[cross[-1]], ws[cross[-1] + 1]
-    for _ in range(60):
-        mid = math.sqrt(lo * hi)
-        if abs(loop_gain(p, cl, ts, mode, g, mid)) >= 1.0:
-            lo = mid
-        else:
-            hi = mid
-    wc = math.sqrt(lo * hi)
-    ph = math.degrees(cmath.phase(loop_gain(p, cl, ts, mode, g, wc)))
-    pm = (180.0 + ph + 180.0) % 360.0 - 180.0
-    return pm, wc
-
-
 def design_loop(p: dict[str, float], cl: dict[str, float], ts: float, mode: str,
                 limit: float) -> LoopGains:
     """Gains of one mode loop by the reference's loop-shaping rule."""
@@ -148,4 +127,14 @@ def design_controller(vehicle: dict[str, float], current_loop: dict[str, float],
               "beta": 0.25 * vehicle["I_max"]}
     out: dict = {m: design_loop(vehicle, current_loop, ts, m, limits[m]) for m in MODES}
     out["I_bias"] = i_bias
+    return out
+
+
+def gains_to_parameters(gains: dict) -> dict[str, float]:
+    """The Controller's parameters for the result of `design_controller`."""
+    out = {"I_bias": gains["I_bias"]}
+    for m in MODES:
+        g = gains[m]
+        out.update({f"Kp_{m}": g.Kp, f"Ki_{m}": g.Ki, f"Kd_{m}": g.Kd, f"Tf_{m}": g.Tf,
+                    f"i_{m}_max": g.limit})
     return out

@@ -1,6 +1,10 @@
 """The generic PythonFMU wrapper of a block: variables from the declaration, calls into
 the plain model.  Bundled into every FMU (with pythonfmu's own Python part).
 
+May import: the standard library, pythonfmu, ``maglev_cosim.errors`` and the
+declaration machinery of ``maglev_cosim.model``; never a block's model directly
+(the entry module names the block's interface and model class).
+
 PythonFMU 0.7.0 turns any Python exception that leaves a callback into fmi2Fatal
 and then keeps using objects it has already released, which can crash the host.
 So nothing here lets an exception escape: errors are logged through the FMI
@@ -15,13 +19,12 @@ import sys
 import traceback
 import uuid
 
-from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Slave, Fmi2Variability
+from pythonfmu import DefaultExperiment, Fmi2Slave
 from pythonfmu.enums import Fmi2Status
-from pythonfmu.variables import Integer, Real
 
+from ..errors import ModelError, ParameterError
+from ..model.declaration import INPUT, PARAMETER, BlockInterface, Variable
 from . import model_description
-from .interface import PARAMETER, BlockInterface, Variable
-from .params import ModelError, ParameterError
 
 _TIME_TOL = 1e-9  # relative tolerance on the communication point
 RESET_VR = 0x7FFFFFFF  # not a variable: an fmi2SetInteger on it resets the instance (shim)
@@ -53,39 +56,19 @@ class BlockSlave(Fmi2Slave):
         self._reset_in_place()
         self._steps_k = self._out_index.get("steps")
         self._y: list | None = None  # outputs cached until an input, parameter or step
-        for var in itf.variables:
-            self._register(var)
-        # value reference -> (where, index, variable) for the fast get/set paths below
+        # value reference (the declaration index) -> (where, index, variable): every
+        # FMI get/set goes through this table, so PythonFMU's own variable registry
+        # stays empty
         self._lut = []
         for var in itf.variables:
             if var.causality == PARAMETER:
                 self._lut.append((0, var.name, var))
-            elif var.causality == "input":
+            elif var.causality == INPUT:
                 self._lut.append((1, self._in_index[var.name], var))
             else:
                 self._lut.append((2, self._out_index[var.name], var))
 
     # --------------------------------------------------------------- variables
-    def _register(self, var: Variable) -> None:
-        causality = getattr(Fmi2Causality, var.causality)
-        variability = getattr(Fmi2Variability, var.variability)
-        kind = Integer if var.type == "Integer" else Real
-        name = var.name
-        if var.causality == PARAMETER:
-            getter = lambda: self._params[name]  # noqa: E731
-            setter = lambda value: self._set_parameter(var, value)  # noqa: E731
-        elif var.causality == "input":
-            k = self._in_index[name]
-            getter = lambda: self._u[k]  # noqa: E731
-            setter = lambda value: self._set_input(k, value)  # noqa: E731
-        else:
-            k = self._out_index[name]
-            getter = lambda: self._output(k)  # noqa: E731
-            setter = None
-        self.register_variable(
-            kind(name, causality=causality, variability=variability,
-                 description=var.description, getter=getter, setter=setter),
-            nested=False)
 
     def to_xml(self, model_options: dict[str, str] | None = None) -> object:
         """The model description, from the declaration (see model_description.py)."""
@@ -106,8 +89,7 @@ class BlockSlave(Fmi2Slave):
         self._steps = 0
         self._y = None
 
-    # PythonFMU calls these with lists of value references (the variables were registered
-    # in declaration order, so a value reference is the declaration index).
+    # PythonFMU calls these with lists of value references (the declaration index).
     def get_real(self, vrs: list[int]) -> list[float]:
         return self._get(vrs, "Real")
 
@@ -207,10 +189,6 @@ class BlockSlave(Fmi2Slave):
             self._y = None
         except Exception as exc:  # noqa: BLE001 - must not escape into PythonFMU
             self._fail(exc)
-
-    def _set_input(self, k: int, value: float) -> None:
-        self._u[k] = float(value)
-        self._y = None
 
     def _output(self, k: int) -> float:
         if k == self._steps_k:

@@ -2,8 +2,8 @@
 
 What PythonFMU writes lacks units, InitialUnknowns and the outputs' dependencies (no
 `dependencies` attribute means "depends on every input", so every feedback loop
-would look algebraic to a master).  This writes them all from the one declaration in
-interface.py: units with their SI base units, ranges, descriptions, exact start
+would look algebraic to a master).  This writes them all from the block's declaration
+(maglev_cosim.model): units with their SI base units, ranges, descriptions, exact start
 values, the outputs' direct dependencies and their kind, complete InitialUnknowns,
 the DefaultExperiment with the block's natural step, and capability flags that are
 true of these FMUs.
@@ -14,8 +14,8 @@ from __future__ import annotations
 import datetime
 from xml.etree.ElementTree import Element, SubElement
 
-from .interface import INPUT, OUTPUT, PARAMETER, BlockInterface
-from .units import base_units
+from ..model.declaration import INPUT, OUTPUT, PARAMETER, BlockInterface
+from ..model.units import base_units
 
 LOG_CATEGORIES = {
     "logStatusWarning": "Log messages with fmi2Warning status.",
@@ -42,12 +42,6 @@ CAPABILITIES = {
 
 def _num(x: float) -> str:
     return repr(float(x))
-
-
-def dependencies_kind(block: BlockInterface, output: str, inp: str) -> str:
-    """'constant' where the output is the input plus something else (a unit
-    sensitivity), otherwise 'dependent'."""
-    return "constant" if (block.name == "Plant" and output.startswith("gap[")) else "dependent"
 
 
 def build(block: BlockInterface, guid: str, generation_tool: str) -> Element:
@@ -96,8 +90,7 @@ def build(block: BlockInterface, guid: str, generation_tool: str) -> Element:
         attrs = {"index": str(index[v.name]),
                  "dependencies": " ".join(str(index[d]) for d in v.depends)}
         if v.depends:
-            attrs["dependenciesKind"] = " ".join(dependencies_kind(block, v.name, d)
-                                                 for d in v.depends)
+            attrs["dependenciesKind"] = " ".join(v.dependency_kinds())
         SubElement(outs, "Unknown", attrs)
     init = SubElement(ms, "InitialUnknowns")
     for v in block.variables:

@@ -12,7 +12,10 @@ import argparse
 import sys
 from pathlib import Path
 
+from ..cosim.engines import ENGINES
+from ..cosim.master import MODES
 from . import scenarios
+from .system import MODEL_COPIES, SYSTEM_NAME
 
 
 def _pairs(items: list[str], what: str, convert: type = float) -> dict:
@@ -33,10 +36,21 @@ def _progress(t: float, stop: float) -> None:
     print(f"  t = {t:.3f} / {stop:.3f} s", file=sys.stderr, flush=True)
 
 
+def _model_copy_warnings(overrides: dict[str, float]) -> list[str]:
+    """A plant fact changed while the block that keeps its own model of it is not."""
+    out = []
+    for fact, copy in MODEL_COPIES.items():
+        if fact in overrides and copy not in overrides:
+            out.append(f"note: {fact} = {overrides[fact]!r} changes the plant only; "
+                       f"{copy} (the controller's own model of it) stays as it was: "
+                       f"--set {copy}=... to change it too")
+    return out
+
+
 def run(args: argparse.Namespace) -> int:
-    from .engines import run_engine
-    from .orchestrator import CosimError
-    from .ssp import SspError
+    from ..cosim.engines import run_engine
+    from ..cosim.master import Simulation
+    from ..errors import MaglevError, UserError
 
     scen = scenarios.SCENARIOS[args.scenario]
     overrides = {**scen.overrides, **_pairs(args.set, "--set")}
@@ -53,17 +67,24 @@ def run(args: argparse.Namespace) -> int:
     print(f"{scen.name}: {scen.description}")
     print(f"  system {ssp_path}, engine {args.engine}"
           + (f", transfer mode {args.mode}" if args.engine == "internal" else ""))
+    for line in _model_copy_warnings(overrides):
+        print(f"  {line}", file=sys.stderr)
     try:
-        result = run_engine(args.engine, ssp_path, stop_time=stop,
+        sim = Simulation(ssp_path, parameters=overrides, step_sizes=step_sizes,
+                         base_step=args.base_step, replace=replace,
+                         mode=args.mode if args.engine == "internal" else "default")
+        result = run_engine(args.engine, sim.system, stop_time=stop,
                             record=scenarios.LIFT_RECORD, output_interval=args.output_interval,
-                            parameters=overrides, step_sizes=step_sizes,
-                            base_step=args.base_step, replace=replace, mode=args.mode,
-                            progress=None if args.quiet else _progress)
-    except (CosimError, SspError) as exc:
+                            parameters=overrides, replace=replace, mode=args.mode,
+                            progress=None if args.quiet else _progress, sim=sim)
+    except UserError as exc:
+        print(f"maglev-cosim: {exc}", file=sys.stderr)
+        return 2
+    except MaglevError as exc:
         print(f"maglev-cosim: {exc}", file=sys.stderr)
         return 1
     csv_path = result.to_csv(out / f"{scen.name}.csv")
-    target = overrides.get("Controller.z_cmd", _start_value(ssp_path, "Controller", "z_cmd"))
+    target = float(sim.start_value("Controller.z_cmd"))
     metrics = scenarios.lift_metrics(result.data, target)
     print(metrics.text())
     print(f"  simulation loop {result.wall_seconds:.2f} s wall for {stop:g} s; "
@@ -76,22 +97,6 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _start_value(ssp_path: Path, component: str, variable: str) -> float:
-    """A variable's value as the system sets it: its binding, else the FMU's start."""
-    from fmpy import read_model_description
-
-    from . import ssp
-
-    system = ssp.read(ssp_path, validate=False)
-    comp = system.components[component]
-    if variable in comp.parameters:
-        return float(comp.parameters[variable])
-    for v in read_model_description(str(comp.source)).modelVariables:
-        if v.name == variable:
-            return float(v.start)
-    raise KeyError(f"{component}.{variable}")
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="maglev-cosim", description=__doc__.splitlines()[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -99,7 +104,8 @@ def main(argv: list[str] | None = None) -> int:
     sub = ap.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="run a scenario")
     r.add_argument("scenario", choices=sorted(scenarios.SCENARIOS))
-    r.add_argument("--ssp", default="build/EMSVehicle.ssp", help="system (.ssp or folder)")
+    r.add_argument("--ssp", default=str(Path("build") / f"{SYSTEM_NAME}.ssp"),
+                   help="system (.ssp or folder)")
     r.add_argument("--out", default="out", help="output folder for the CSV and PNG")
     r.add_argument("--stop-time", type=float, default=None, help="seconds")
     r.add_argument("--output-interval", type=float, default=2e-4, help="seconds")
@@ -110,8 +116,8 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--base-step", type=float, default=None, help="seconds")
     r.add_argument("--replace", action="append", default=[], metavar="COMP=FMU",
                    help="run another FMU in a component's place")
-    r.add_argument("--engine", choices=("internal", "libcosim", "ecos"), default="internal")
-    r.add_argument("--mode", choices=("default", "libcosim", "ecos"), default="default",
+    r.add_argument("--engine", choices=ENGINES, default="internal")
+    r.add_argument("--mode", choices=MODES, default="default",
                    help="transfer mode of the internal orchestrator")
     r.add_argument("--no-plot", action="store_true")
     r.add_argument("--quiet", action="store_true", help="no progress lines")

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .system import STOP_TIME
+
 GAPS = [f"Plant.gap[{n}]" for n in range(1, 5)]
 CURRENTS = [f"Plant.i[{n}]" for n in range(1, 5)]
 VOLTAGES = [f"CurrentLoop.v[{n}]" for n in range(1, 5)]
@@ -32,7 +34,7 @@ class Scenario:
 SCENARIOS = {
     "lift": Scenario(
         "lift", "The paper's test (Figure 6): rest on the skids at 11 mm with the coils off, "
-        "command 5 mm at t = 0 through the prefilter, 1.5 s", 1.5, {}),
+        "command 5 mm at t = 0 through the prefilter, 1.5 s", STOP_TIME, {}),
 }
 
 

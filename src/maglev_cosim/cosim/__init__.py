@@ -1,0 +1,16 @@
+"""A generic multi-rate co-simulation master for SSP systems of FMI 2.0 FMUs.
+
+May import: the standard library, numpy, FMPy (and, in their child processes,
+libcosimpy and ecospy), ``maglev_cosim.errors`` and its own modules.  Never
+``maglev_cosim.model``, ``.fmi`` or ``.ems``: it knows no vehicle (a test checks).
+
+- ``fmu``: FMU instances on FMPy, addressed by name, one error path (FmuError);
+- ``ssp``: reading and checking SSP 1.0 systems, and the XML helpers to write one;
+- ``materialize``: a system with overrides written out for file-only engines;
+- ``settings``: the one validator of run settings (steps, stop time, intervals);
+- ``checks``: does an FMU fit a component's connectors and bindings;
+- ``ports``: the stepping loop's prepared FMI calls and buffers;
+- ``master``: `Simulation`, one stepping function per transfer rule;
+- ``result``: recorded data and CSV;
+- ``engines``, ``third_party``: the same run in libcosim or ecos.
+"""

@@ -1,0 +1,52 @@
+"""Does an FMU fit a component of a system?  Every mismatch, collected, not the first."""
+
+from __future__ import annotations
+
+from .fmu import Fmu
+from .ssp import Component
+
+
+def fmu_unit(var: object) -> str | None:
+    unit = getattr(var, "unit", None)
+    if unit is None and getattr(var, "declaredType", None) is not None:
+        unit = getattr(var.declaredType, "unit", None)
+    return unit
+
+
+def _a(word: str) -> str:
+    return f"{'an' if word[:1] in 'aeiou' else 'a'} {word}"
+
+
+def check_ports(comp: Component, fmu: Fmu, step_size: float) -> list[str]:
+    """Every mismatch between a component's connectors and parameters and an FMU."""
+    problems = []
+    what = f"component {comp.name} ({fmu.path.name})"
+    for c in comp.connectors.values():
+        v = fmu.variables.get(c.name)
+        if v is None:
+            problems.append(f"{what}: no variable {c.name!r} for the connector")
+            continue
+        kind = {"calculatedParameter": "parameter"}.get(c.kind, c.kind)
+        if v.causality != kind:
+            problems.append(f"{what}: {c.name} is {_a(v.causality)}, the connector "
+                            f"{_a(c.kind)}")
+        if v.type != c.type:
+            problems.append(f"{what}: {c.name} is {v.type}, the connector {c.type}")
+        unit = fmu_unit(v)
+        if c.unit and unit and c.unit != unit:
+            problems.append(f"{what}: {c.name} has unit {unit!r}, the connector {c.unit!r}")
+    for name in comp.parameters:
+        v = fmu.variables.get(name)
+        if v is None:
+            problems.append(f"{what}: no parameter {name!r} for the parameter binding")
+        elif v.causality not in ("parameter", "input") or v.variability == "constant":
+            problems.append(f"{what}: {name} is a {v.causality} ({v.variability}), "
+                            "not a settable parameter")
+    cs = fmu.md.coSimulation
+    de = fmu.md.defaultExperiment
+    if not cs.canHandleVariableCommunicationStepSize and de is not None and de.stepSize:
+        fixed = float(de.stepSize)
+        if abs(fixed - step_size) > 1e-12 * fixed:
+            problems.append(f"{what}: takes only steps of {fixed!r} s, the system asks "
+                            f"{step_size!r} s")
+    return problems

@@ -1,0 +1,385 @@
+"""A fixed-step, multi-rate co-simulation master on FMPy for SSP systems of FMI 2.0 FMUs.
+
+Time runs in integer ticks of the base step: tick n is t = n * base_step (no
+accumulated float time).  Component c steps every N_c ticks (its step size over
+the base step), from tick n to n + N_c, at every n that is a multiple of N_c.
+
+Transfer rules (``mode``), one stepping function each:
+
+``default`` (`_run_default`)
+    A value that a component's step [n, n + N) produces is published at n + N,
+    the time it belongs to.  At tick n, every component due to step first gets
+    its inputs from the latest published outputs of their sources, then steps.
+    So every connection is a sample-and-hold of the source's most recent output
+    at or before the destination's step start, and no component ever sees a
+    value from its future.
+``libcosim`` (`_run_default` with the libcosim push)
+    As libcosim's fixed-step algorithm: after each base step, the outputs of
+    every component that finished a step at this tick are transferred, but
+    only to inputs of components that also finish a step at this tick (between
+    a fast and a slow component only at the end of the slow step).
+``ecos`` (`_run_ecos`)
+    As ecos: after every base step, every connection is transferred from the
+    sources' present outputs (those of their last completed step, which for a
+    slow component in mid-step belong to the end of that step).
+
+Recording: at each output instant, an output shows the value of its component's
+last step that ended by then (``ecos``: of its last step); a connected input shows
+what the component uses from then on.  When the stop time is not a multiple of a
+component's step, its last step is shortened to end there.
+
+Generic: imports nothing of any model; the rest of ``maglev_cosim.cosim``, FMPy
+and numpy only.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time as _time
+from collections.abc import Callable, Iterable, Mapping
+from ctypes import c_int
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import CosimError, FmuError, SettingsError
+from . import settings, ssp
+from .checks import check_ports
+from .fmu import STATUS, Fmu, Instance
+from .ports import Port, instrument
+from .result import Result, structured
+
+MODES = ("default", "libcosim", "ecos")
+# a phase table (which components are due at each tick of the lcm of their steps) is
+# kept only while it is small; beyond, the due components are computed every tick
+_MAX_PHASES = 4096
+
+Progress = Callable[[float, float], None]
+
+
+@dataclass
+class _Comp:
+    name: str
+    fmu: Fmu
+    ticks: int
+    parameters: dict[str, object] = field(default_factory=dict)
+    inst: Instance | None = None
+
+
+class Simulation:
+    """An SSP system ready to run.
+
+    parameters: {"Component.variable": value} overrides of the parameter bindings
+    (or of an unconnected input's start value); step_sizes: {"Component": seconds};
+    base_step: seconds; replace: {"Component": "other.fmu"} runs another FMU in a
+    component's place.
+    """
+
+    def __init__(self, system: ssp.System | str | Path,
+                 parameters: Mapping[str, float] | None = None,
+                 step_sizes: Mapping[str, float] | None = None,
+                 base_step: float | None = None,
+                 replace: Mapping[str, str | Path] | None = None,
+                 mode: str = "default") -> None:
+        if not isinstance(system, ssp.System):
+            system = ssp.read(system)
+        self.system = system
+        if mode not in MODES:
+            raise SettingsError(f"transfer mode {mode!r} unknown (one of {', '.join(MODES)})")
+        self.mode = mode
+        replace = dict(replace or {})
+        for key in replace:
+            if key not in system.components:
+                raise SettingsError(f"replace {key}: no component {key!r} in system "
+                                    f"{system.name} (components: "
+                                    f"{', '.join(system.components)})")
+        self.base_step = settings.base_step(system, base_step)
+        ticks = settings.component_ticks(system, self.base_step, step_sizes)
+        self.comps: dict[str, _Comp] = {}
+        problems = []
+        for name, c in system.components.items():
+            src = Path(replace.get(name, c.source))
+            try:
+                fmu = Fmu(src)
+            except FmuError as exc:
+                problems.append(f"component {name}: {exc}")
+                continue
+            problems += check_ports(c, fmu, ticks[name] * self.base_step)
+            self.comps[name] = _Comp(name, fmu, ticks[name], dict(c.parameters))
+        self.connected_inputs = {(con.end_element, con.end_connector): con
+                                 for con in system.connections}
+        for key, value in (parameters or {}).items():
+            comp, _, var = key.partition(".")
+            if comp not in system.components or not var:
+                problems.append(f"override {key} = {value!r}: no component {comp!r} "
+                                "(write Component.variable)")
+                continue
+            if comp in self.comps:
+                v = self.comps[comp].fmu.variables.get(var)
+                if v is None or v.causality not in ("parameter", "input"):
+                    problems.append(f"override {key} = {value!r}: component {comp} has no "
+                                    f"parameter or input {var!r}")
+                    continue
+                self.comps[comp].parameters[var] = value
+        if problems:
+            raise CosimError("; ".join(problems))
+
+    @property
+    def step_sizes(self) -> dict[str, float]:
+        return {n: c.ticks * self.base_step for n, c in self.comps.items()}
+
+    def start_value(self, key: str) -> object:
+        """A variable's value as this run sets it: override or binding, else the FMU's
+        start value ("Component.variable")."""
+        comp, _, var = key.partition(".")
+        if comp not in self.comps:
+            raise SettingsError(f"{key}: no component {comp!r}")
+        c = self.comps[comp]
+        if var in c.parameters:
+            return c.parameters[var]
+        v = c.fmu.variables.get(var)
+        if v is None:
+            raise SettingsError(f"{key}: component {comp} has no variable {var!r}")
+        return v.start
+
+    def outputs(self) -> list[str]:
+        """Every output of every component, "Component.variable"."""
+        return [f"{c}.{v.name}" for c, comp in self.comps.items()
+                for v in comp.fmu.md.modelVariables if v.causality == "output"]
+
+    # ---------------------------------------------------------------- running
+    def run(self, stop_time: float | None = None, record: Iterable[str] | None = None,
+            output_interval: float | None = None, progress: Progress | None = None,
+            time_calls: bool = False) -> Result:
+        """Run from the start time to `stop_time`; record `record` ("Component.variable",
+        default: every output) every `output_interval` (default: the base step).
+        `time_calls` measures the time spent inside each FMI function (for benchmarks;
+        it adds a little overhead of its own)."""
+        plan = settings.run_ticks(self.system, self.base_step,
+                                  {n: c.ticks for n, c in self.comps.items()},
+                                  stop_time, output_interval)
+        names = list(record) if record is not None else self.outputs()
+        try:
+            self._instantiate()
+            ports = self._plan(names)
+            for p in ports.values():
+                p.on_error = self._raise
+            timers = instrument(ports) if time_calls else None
+            result = self._loop(ports, names, plan, progress)
+            result.call_times = timers
+            return result
+        finally:
+            self._free()
+
+    def _instantiate(self) -> None:
+        t0 = self.system.start_time
+        for name, c in self.comps.items():
+            try:
+                c.inst = c.fmu.instantiate(name, logging=True)
+            except FmuError as exc:
+                raise CosimError(f"component {name}: {exc}") from None
+            try:
+                c.inst.setup_experiment(t0)
+                for var, value in c.parameters.items():
+                    try:
+                        c.inst.set({var: value})
+                    except FmuError as exc:
+                        raise CosimError(f"component {name}: {var} = {value!r} refused: "
+                                         f"{exc}") from None
+                c.inst.enter_initialization_mode()
+            except FmuError as exc:
+                raise CosimError(f"component {name}: initialization failed: {exc}") from None
+        # initial values along the connections (a few passes reach chains of them)
+        for _ in range(len(self.comps)):
+            for con in self.system.connections:
+                src, dst = self.comps[con.start_element], self.comps[con.end_element]
+                try:
+                    value = src.inst.get([con.start_connector])[0]
+                except FmuError as exc:
+                    raise CosimError(f"component {src.name}: initial value of "
+                                     f"{con.start_connector}: {exc}") from None
+                try:
+                    dst.inst.set({con.end_connector: value})
+                except FmuError as exc:
+                    raise CosimError(f"component {dst.name}: initial value of "
+                                     f"{con.end_connector} = {value!r}: {exc}") from None
+        for name, c in self.comps.items():
+            try:
+                c.inst.exit_initialization_mode()
+            except FmuError as exc:
+                raise CosimError(f"component {name}: {exc}") from None
+
+    def _free(self) -> None:
+        errors = []
+        for c in self.comps.values():
+            if c.inst is not None:
+                try:
+                    c.inst.free()
+                except Exception as exc:  # free the others regardless
+                    errors.append(f"{c.name}: {exc}")
+                c.inst = None
+        if errors:
+            print("freeing FMUs: " + "; ".join(errors), file=sys.stderr)
+
+    def _plan(self, record: list[str]) -> dict[str, Port]:
+        """A Port per component: connected outputs, outputs only recorded, connected
+        inputs, and the wiring between their buffers."""
+        conn: dict[str, list[str]] = {c: [] for c in self.comps}
+        ins: dict[str, list[str]] = {c: [] for c in self.comps}
+        for con in self.system.connections:
+            if con.start_connector not in conn[con.start_element]:
+                conn[con.start_element].append(con.start_connector)
+            if con.end_connector in ins[con.end_element]:
+                raise CosimError(f"connection {con}: input already connected")
+            ins[con.end_element].append(con.end_connector)
+        rec_only: dict[str, list[str]] = {c: [] for c in self.comps}
+        for key in record:
+            comp, _, var = key.partition(".")
+            if comp not in self.comps:
+                raise SettingsError(f"record {key}: no component {comp!r}")
+            if var not in self.comps[comp].fmu.variables:
+                raise SettingsError(f"record {key}: component {comp} has no variable {var!r}")
+            if var not in conn[comp] and var not in ins[comp] and var not in rec_only[comp]:
+                rec_only[comp].append(var)
+        ports = {}
+        for name, c in self.comps.items():
+            def typed(names: list[str], types: tuple[str, ...], _c: _Comp = c) -> list[str]:
+                return [v for v in names if _c.fmu.var(v).type in types]
+
+            real_conn, real_in = typed(conn[name], ("Real",)), typed(ins[name], ("Real",))
+            rec_real = typed(rec_only[name], ("Real",))
+            rec_int = typed(rec_only[name], ("Integer", "Enumeration"))
+            if (len(real_conn) != len(conn[name]) or len(real_in) != len(ins[name])
+                    or len(rec_real) + len(rec_int) != len(rec_only[name])):
+                raise CosimError(f"component {name}: only Real connections and Real or "
+                                 "Integer recorded variables are supported")
+            ports[name] = Port(name, c.inst, c.ticks, real_conn, real_in, rec_real, rec_int)
+        for con in self.system.connections:
+            src, dst = ports[con.start_element], ports[con.end_element]
+            dst.wires.append((dst.ri.index(con.end_connector), src.co_val,
+                              src.co.index(con.start_connector), src))
+        return ports
+
+    def _loop(self, ports: dict[str, Port], record: list[str], plan: settings.RunTicks,
+              progress: Progress | None) -> Result:
+        comps = list(ports.values())
+        cols = [ports[k.partition(".")[0]].buffer_of(k.partition(".")[2]) for k in record]
+        n_rows = plan.n_ticks // plan.every + 1
+        rows = np.empty((n_rows, len(cols) + 1))
+        row = 0
+        base, t0 = plan.base_step, plan.start_time
+
+        def sample(tick: int) -> None:
+            nonlocal row
+            r = rows[row]
+            r[0] = t0 + tick * base
+            for c, (arr, k) in enumerate(cols):
+                r[c + 1] = arr[k]
+            row += 1
+
+        period = math.lcm(*(p.ticks for p in comps))
+        if period <= _MAX_PHASES:
+            phases = [[p for p in comps if ph % p.ticks == 0] for ph in range(period)]
+
+            def due_at(tick: int) -> list[Port]:
+                return phases[tick % period]
+        else:
+            def due_at(tick: int) -> list[Port]:
+                return [p for p in comps if tick % p.ticks == 0]
+
+        for p in comps:  # outputs after initialization ...
+            p.fetch()
+            p.fetch_recorded()
+        for p in comps:  # ... and the inputs as propagated during it
+            p.push(None)
+        sample(0)
+        start = _time.perf_counter()
+        if self.mode == "ecos":
+            _run_ecos(comps, due_at, plan, sample, progress)
+        else:
+            _run_default(comps, due_at, plan, sample, progress,
+                         only_finishing=self.mode == "libcosim")
+        wall = _time.perf_counter() - start
+        int_cols = {key for key, (arr, _) in zip(record, cols, strict=True)
+                    if arr._type_ is c_int}
+        data = structured(record, int_cols, rows[:row])
+        return Result(data, {p.name: p.steps for p in comps}, wall,
+                      sum(p.calls for p in comps))
+
+    def _raise(self, name: str, call: str, status: int, inputs: dict | None = None) -> None:
+        inst = self.comps[name].inst
+        bad = ""
+        if inputs:
+            nonfinite = {k: v for k, v in inputs.items() if not math.isfinite(v)}
+            if nonfinite:
+                bad = "; non-finite inputs: " + ", ".join(f"{k} = {v!r}"
+                                                          for k, v in nonfinite.items())
+        if inst is not None:
+            inst.failed = True  # only fmi2FreeInstance from now on
+        raise CosimError(f"component {name}: {call} returned {STATUS.get(status, status)}"
+                         f"{bad}{inst.log_tail() if inst else ''}")
+
+
+def _report_every(n_ticks: int) -> int:
+    return max(1, n_ticks // 20)
+
+
+def _run_default(comps: list[Port], due_at: Callable[[int], list[Port]],
+                 plan: settings.RunTicks, sample: Callable[[int], None],
+                 progress: Progress | None, only_finishing: bool) -> None:
+    """Publish at step end: at each tick the components due first take their finished
+    step's outputs, then their inputs, then step.  libcosim's rule pushes only from
+    sources finishing at the same tick."""
+    base, t0, n_ticks, every = plan.base_step, plan.start_time, plan.n_ticks, plan.every
+    report = _report_every(n_ticks)
+    for tick in range(n_ticks):
+        due = due_at(tick)
+        t = t0 + tick * base
+        left = n_ticks - tick  # a component's last step ends at the stop time
+        if tick:
+            for p in due:  # their previous step ended now: its outputs count now
+                p.fetch()
+                if (-tick) % every < p.ticks:  # shown at a record tick before the next
+                    p.fetch_recorded()
+            for p in due:
+                p.push(tick if only_finishing else None)
+            if tick % every == 0:
+                sample(tick)
+        for p in due:
+            p.step(t, (p.ticks if p.ticks <= left else left) * base)
+        if progress is not None and (tick + 1) % report == 0:
+            progress((tick + 1) * base, n_ticks * base)
+    for p in comps:  # every component's last step ends at the stop time
+        p.fetch()
+        p.fetch_recorded()
+    for p in comps:  # the inputs as they would be handed on
+        p.push(n_ticks if only_finishing else None)
+    if n_ticks % every == 0:
+        sample(n_ticks)
+
+
+def _run_ecos(comps: list[Port], due_at: Callable[[int], list[Port]],
+              plan: settings.RunTicks, sample: Callable[[int], None],
+              progress: Progress | None) -> None:
+    """ecos: step, then transfer every connection from the sources' latest outputs
+    after every base step."""
+    base, t0, n_ticks, every = plan.base_step, plan.start_time, plan.n_ticks, plan.every
+    report = _report_every(n_ticks)
+    for tick in range(n_ticks):
+        due = due_at(tick)
+        t = t0 + tick * base
+        left = n_ticks - tick
+        for p in due:
+            p.step(t, (p.ticks if p.ticks <= left else left) * base)
+        for p in due:
+            p.fetch()  # ecos: the latest outputs, whatever time they belong to
+            if (-(tick + 1)) % every < p.ticks:
+                p.fetch_recorded()
+        for p in due_at(tick + 1):  # transferred after every base step
+            p.push(None)
+        if (tick + 1) % every == 0:
+            sample(tick + 1)
+        if progress is not None and (tick + 1) % report == 0:
+            progress((tick + 1) * base, n_ticks * base)

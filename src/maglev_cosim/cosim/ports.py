@@ -1,0 +1,123 @@
+"""One component's prepared FMI calls and value buffers for the stepping loop.
+
+The loop calls the FMU's C functions directly (`Instance.raw`) on ctypes arrays
+prepared once: the connected outputs (one buffer that every destination reads
+from), the outputs only recorded, the connected inputs.  A bad status goes to
+`on_error`, which raises.
+"""
+
+from __future__ import annotations
+
+import time as _time
+from collections.abc import Callable
+from ctypes import c_double, c_int, c_uint
+
+from .fmu import Instance
+
+_FMI_WARNING = 1
+
+
+class Port:
+    """Buffers and calls of one component; `wires` feed its inputs from sources' buffers."""
+
+    def __init__(self, name: str, inst: Instance, ticks: int, connected_out: list[str],
+                 connected_in: list[str], recorded_real: list[str],
+                 recorded_int: list[str]) -> None:
+        raw = inst.raw()
+        self.name, self.ticks, self.inst = name, ticks, inst
+        self.c = raw.component
+        self.do_step, self.get_real = raw.do_step, raw.get_real
+        self.set_real, self.get_int = raw.set_real, raw.get_integer
+        vr = inst.fmu.var
+
+        def refs(names: list[str]) -> object:
+            return (c_uint * len(names))(*[vr(v).valueReference for v in names])
+
+        self.co, self.co_vr, self.co_val = connected_out, refs(connected_out), \
+            (c_double * len(connected_out))()
+        self.ri, self.ri_vr, self.ri_val = connected_in, refs(connected_in), \
+            (c_double * len(connected_in))()
+        self.rr, self.rr_vr, self.rr_val = recorded_real, refs(recorded_real), \
+            (c_double * len(recorded_real))()
+        self.rn, self.rn_vr, self.rn_val = recorded_int, refs(recorded_int), \
+            (c_int * len(recorded_int))()
+        # (input slot, source buffer, source slot, source port)
+        self.wires: list[tuple[int, object, int, Port]] = []
+        self.steps = 0
+        self.calls = 0
+        self.on_error: Callable[..., None] = lambda *a, **k: None
+
+    def buffer_of(self, var: str) -> tuple[object, int] | None:
+        """The buffer and slot that hold a variable's latest value, if any."""
+        for names, arr in ((self.co, self.co_val), (self.rr, self.rr_val),
+                           (self.ri, self.ri_val), (self.rn, self.rn_val)):
+            if var in names:
+                return arr, names.index(var)
+        return None
+
+    def fetch(self) -> None:
+        """Read the connected outputs."""
+        if self.co:
+            self.calls += 1
+            st = self.get_real(self.c, self.co_vr, len(self.co), self.co_val)
+            if st > _FMI_WARNING:
+                self.on_error(self.name, "fmi2GetReal", st)
+
+    def fetch_recorded(self) -> None:
+        """Read the outputs that are only recorded."""
+        if self.rr:
+            self.calls += 1
+            st = self.get_real(self.c, self.rr_vr, len(self.rr), self.rr_val)
+            if st > _FMI_WARNING:
+                self.on_error(self.name, "fmi2GetReal", st)
+        if self.rn:
+            self.calls += 1
+            st = self.get_int(self.c, self.rn_vr, len(self.rn), self.rn_val)
+            if st > _FMI_WARNING:
+                self.on_error(self.name, "fmi2GetInteger", st)
+
+    def push(self, finishing_tick: int | None = None) -> None:
+        """Set the connected inputs from the sources' buffers; with `finishing_tick`, only
+        from sources that finish a step at that tick (libcosim's rule)."""
+        if not self.ri:
+            return
+        val = self.ri_val
+        if finishing_tick is None:
+            for k, arr, j, _ in self.wires:
+                val[k] = arr[j]
+        else:
+            for k, arr, j, src in self.wires:
+                if finishing_tick % src.ticks == 0:
+                    val[k] = arr[j]
+        self.calls += 1
+        st = self.set_real(self.c, self.ri_vr, len(self.ri), val)
+        if st > _FMI_WARNING:
+            self.on_error(self.name, "fmi2SetReal", st,
+                          inputs=dict(zip(self.ri, val, strict=True)))
+
+    def step(self, t: float, dt: float) -> None:
+        self.calls += 1
+        st = self.do_step(self.c, t, dt, 1)
+        if st > _FMI_WARNING:
+            self.on_error(self.name, f"fmi2DoStep(t = {t!r})", st)
+        self.steps += 1
+
+
+def instrument(ports: dict[str, Port]) -> dict:
+    """Wrap the FMI functions of the ports with timers: {(component, function): [n, s]}."""
+    timers: dict[tuple[str, str], list] = {}
+    for name, p in ports.items():
+        for attr, fn in (("do_step", "fmi2DoStep"), ("get_real", "fmi2GetReal"),
+                         ("set_real", "fmi2SetReal"), ("get_int", "fmi2GetInteger")):
+            acc = timers.setdefault((name, fn), [0, 0.0])
+            raw = getattr(p, attr)
+
+            def timed(*args: object, _f: Callable = raw, _acc: list = acc) -> int:
+                t = _time.perf_counter()
+                st = _f(*args)
+                _acc[1] += _time.perf_counter() - t
+                _acc[0] += 1
+                return st
+
+            setattr(p, attr, timed)
+    return timers

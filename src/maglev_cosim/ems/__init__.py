@@ -1,0 +1,15 @@
+"""The application: the EMS vehicle as a co-simulation system, and what users run.
+
+May import everything: ``maglev_cosim.model``, ``.fmi``, ``.cosim``, numpy, scipy,
+matplotlib.
+
+- ``system``: the system's blocks, FMU sources, wiring, rates, parameter sets and
+  the plant facts a block keeps its own model of;
+- ``ssp_writer``: ``ssp/`` and the packed ``.ssp`` from the declarations;
+- ``build``: the three FMUs from ``fmus/<block>/``;
+- ``closed_loop``: the plain blocks in a loop without FMI (the reference);
+- ``reference``: the per-block reference results (``fmus/<block>/<Block>_ref.csv``);
+- ``analysis``: margins of the design, with scipy;
+- ``scenarios``: what a run records, its metrics and the Figure 6 plot;
+- ``cli``: ``maglev-cosim``.
+"""

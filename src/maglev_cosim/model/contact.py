@@ -1,0 +1,209 @@
+"""The landing skids and the catcher: rigid, one-sided, perfectly inelastic stops
+(standard library only; bundled into the Plant FMU).
+
+A stop point n has the gap ``G_n q`` with ``G_n = (1, y_n, x_n)`` for the
+generalised coordinates q = (z, alpha, beta).  The skids hold it at most at
+``gap_land`` (side s = +1), the catcher at least at ``gap_min`` (s = -1).
+Contact forces come from a small linear complementarity problem (LCP) solved by
+enumeration, impacts from the same LCP on velocities; the plant locates impact
+instants inside its step by bisection, so there is no penetration and no
+bouncing.  Resting on three or four skids the pose is exact.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from itertools import combinations
+
+from ..errors import ModelError
+
+TOL_POS = 1e-12  # m: a stop point this close to its stop is on it
+TOL_VEL = 1e-9  # m/s: ... and not moving away faster than this is in contact
+TOL_LCP = 1e-9  # relative tolerance of the complementarity conditions
+
+Active = tuple[tuple[int, int], ...]  # (stop point, side) pairs in contact
+
+
+def solve(a: list[list[float]], b: list[float]) -> list[float] | None:
+    """Solve a small dense system by Gaussian elimination; None if singular."""
+    n = len(b)
+    m = [row[:] + [b[k]] for k, row in enumerate(a)]
+    scale = max((abs(x) for row in a for x in row), default=0.0) or 1.0
+    for c in range(n):
+        piv = max(range(c, n), key=lambda r: abs(m[r][c]))
+        if abs(m[piv][c]) <= 1e-12 * scale:
+            return None
+        m[c], m[piv] = m[piv], m[c]
+        for r in range(c + 1, n):
+            f = m[r][c] / m[c][c]
+            if f:
+                for k in range(c, n + 1):
+                    m[r][k] -= f * m[c][k]
+    x = [0.0] * n
+    for r in range(n - 1, -1, -1):
+        x[r] = (m[r][n] - sum(m[r][k] * x[k] for k in range(r + 1, n))) / m[r][r]
+    return x
+
+
+class Stops:
+    """Stop points with rows `points[n] = (1, y_n, x_n)` of the gap map, limits
+    {+1: gap_land, -1: gap_min}, and `minv_times(v)` = M^-1 v of the body."""
+
+    def __init__(self, points: list[tuple[float, float, float]], gap_land: float,
+                 gap_min: float, minv_times: Callable[[tuple | list], list[float]],
+                 a: float, b: float) -> None:
+        self.points = points
+        self.lim = {1: gap_land, -1: gap_min}
+        self.a, self.b = a, b
+        # Minv G^T for each stop point, and G Minv G^T (the contact compliance)
+        self.mg = [minv_times(gs) for gs in points]
+        self.w = [[sum(points[r][c] * self.mg[s][c] for c in range(3)) for s in range(4)]
+                  for r in range(4)]
+        self._inverses: dict[tuple, list[list[float]] | None] = {}
+
+    def gap(self, q: list[float], n: int) -> float:
+        gs = self.points[n]
+        return gs[0] * q[0] + gs[1] * q[1] + gs[2] * q[2]
+
+    def phi(self, q: list[float], n: int, s: int) -> float:
+        """Signed stop distance of point n against side s (skid +1, catcher -1); > 0
+        penetrates."""
+        gs = self.points[n]
+        return s * (gs[0] * q[0] + gs[1] * q[1] + gs[2] * q[2] - self.lim[s])
+
+    def phid(self, qd: list[float], n: int, s: int) -> float:
+        gs = self.points[n]
+        return s * (gs[0] * qd[0] + gs[1] * qd[1] + gs[2] * qd[2])
+
+    def compliance_inv(self, active: Active) -> list[list[float]] | None:
+        inv = self._inverses.get(active, False)
+        if inv is False:
+            a = [[sn * sm * self.w[n][m] for (m, sm) in active] for (n, sn) in active]
+            cols = [solve(a, [1.0 if r == c else 0.0 for r in range(len(a))])
+                    for c in range(len(a))]
+            inv = None if any(c is None for c in cols) else \
+                [[cols[c][r] for c in range(len(a))] for r in range(len(a))]  # type: ignore
+            self._inverses[active] = inv
+        return inv  # type: ignore[return-value]
+
+    def lcp(self, cand: Active, b: dict) -> tuple[Active, list[float]]:
+        """Contact set and multipliers: w_j = b_j - sum_k A_jk x_k <= 0, x >= 0, x w = 0."""
+        scale = max((abs(v) for v in b.values()), default=0.0) or 1.0
+        # largest sets first: a body resting on three or four stops is then pinned
+        for size in range(len(cand), -1, -1):
+            for act in combinations(cand, size):
+                inv = self.compliance_inv(act) if act else []
+                if inv is None:
+                    continue
+                x = [sum(inv[r][c] * b[act[c]] for c in range(size)) for r in range(size)]
+                if any(xi < -TOL_LCP * scale for xi in x):
+                    continue
+                ok = True
+                for j in cand:
+                    if j in act:
+                        continue
+                    n, sn = j
+                    wj = b[j] - sum(sn * sm * self.w[n][m] * x[c]
+                                    for c, (m, sm) in enumerate(act))
+                    if wj > TOL_LCP * scale:
+                        ok = False
+                        break
+                if ok:
+                    return act, x
+        raise ModelError("Plant: contact problem has no solution (inconsistent stops)")
+
+    def candidates(self, q: list[float], qd: list[float]) -> Active:
+        """Stop points on a stop and not moving away from it."""
+        z, al, be = q
+        vz, va, vb = qd
+        land, low = self.lim[1], self.lim[-1]
+        out = []
+        for n, (_, y, x) in enumerate(self.points):
+            g = z + y * al + x * be
+            if g - land > -TOL_POS and vz + y * va + x * vb > -TOL_VEL:
+                out.append((n, 1))
+            elif low - g > -TOL_POS and -(vz + y * va + x * vb) > -TOL_VEL:
+                out.append((n, -1))
+        return tuple(out)
+
+    def constrain(self, acc: list[float], active: Active) -> list[float]:
+        """The accelerations with the contact forces of the active set added."""
+        inv = self.compliance_inv(active)
+        b = [self.phid(acc, n, s) for (n, s) in active]
+        x = [sum(inv[r][c] * b[c] for c in range(len(b))) for r in range(len(b))]
+        for (n, s), xi in zip(active, x, strict=True):
+            mg = self.mg[n]
+            acc = [acc[c] - s * xi * mg[c] for c in range(3)]
+        return acc
+
+    def project(self, q: list[float], qd: list[float], active: Active
+                ) -> tuple[list[float], list[float]]:
+        """Put the points of the active set exactly on their stops (positions and
+        velocities); `q` and `qd` are changed in place where not replaced."""
+        if not active:
+            return q, qd
+        pts = {n for n, _ in active}
+        if len(pts) >= 3:
+            # fully supported: the pose follows exactly from the stop heights (eq. 10)
+            g = [None] * 4
+            for n, s in active:
+                g[n] = self.lim[s]
+            if g[3] is None:
+                g[3] = g[1] + g[2] - g[0]
+            elif g[0] is None:
+                g[0] = g[1] + g[2] - g[3]
+            elif g[1] is None:
+                g[1] = g[0] + g[3] - g[2]
+            elif g[2] is None:
+                g[2] = g[0] + g[3] - g[1]
+            a, b = self.a, self.b
+            return ([(g[0] + g[1] + g[2] + g[3]) / 4.0, (g[0] - g[1] + g[2] - g[3]) / (4.0 * b),
+                     (-g[0] - g[1] + g[2] + g[3]) / (4.0 * a)], [0.0, 0.0, 0.0])
+        inv = self.compliance_inv(active)
+        for vec, err in ((q, [self.phi(q, n, s) for n, s in active]),
+                         (qd, [self.phid(qd, n, s) for n, s in active])):
+            x = [sum(inv[r][c] * err[c] for c in range(len(err))) for r in range(len(err))]
+            for (n, s), xi in zip(active, x, strict=True):
+                mg = self.mg[n]
+                for c in range(3):
+                    vec[c] -= s * xi * mg[c]
+        return q, qd
+
+    def impact(self, q: list[float], qd: list[float]) -> list[float]:
+        """Velocities after a perfectly inelastic impact on the stops the body is at."""
+        cand = tuple((n, s) for n in range(4) for s in (1, -1) if self.phi(q, n, s) > -TOL_POS)
+        b = {j: self.phid(qd, *j) for j in cand}
+        act, x = self.lcp(cand, b)
+        for (n, s), xi in zip(act, x, strict=True):
+            mg = self.mg[n]
+            qd = [qd[c] - s * xi * mg[c] for c in range(3)]
+        return qd
+
+    def penetrated(self, q: list[float]) -> Active:
+        """Every (point, side) beyond its stop."""
+        return tuple((n, s) for n in range(4) for s in (1, -1) if self.phi(q, n, s) > 0.0)
+
+    def max_penetration(self, q: list[float], active: Active) -> float:
+        z, al, be = q
+        land, low = self.lim[1], self.lim[-1]
+        worst = -math.inf
+        for n, (_, y, x) in enumerate(self.points):
+            g = z + y * al + x * be
+            if (n, 1) not in active and g - land > worst:
+                worst = g - land
+            if (n, -1) not in active and low - g > worst:
+                worst = low - g
+        return worst
+
+    def contacts(self, q: list[float]) -> list[int]:
+        """Per stop point: 1 on the skid, -1 on the catcher, 0 free."""
+        out = []
+        for n in range(4):
+            if self.phi(q, n, 1) > -TOL_POS:
+                out.append(1)
+            elif self.phi(q, n, -1) > -TOL_POS:
+                out.append(-1)
+            else:
+                out.append(0)
+        return out

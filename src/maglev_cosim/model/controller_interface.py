@@ -1,0 +1,79 @@
+"""The Controller's variables; its default gains come from the design rule (standard
+library only; bundled into the Controller FMU)."""
+
+from __future__ import annotations
+
+from . import design, params
+from .declaration import INPUT, OUTPUT, BlockInterface, Variable, vector
+from .declaration import param as _param
+
+_P = params.VEHICLE
+_C = params.CONTROLLER
+# the default gains, by the design rule for the reference vehicle and current loop
+_G = design.gains_to_parameters(design.design_controller(_P, params.CURRENT_LOOP))
+
+
+def _loop_params(mode: str, unit_err: str, what: str) -> list[Variable]:
+    return [
+        _param(f"Kp_{mode}", f"A/{unit_err}", f"Proportional gain of the {what} loop",
+               "tunable", start=_G[f"Kp_{mode}"], min=0.0),
+        _param(f"Ki_{mode}", f"A/({unit_err}.s)", f"Integral gain of the {what} loop",
+               "tunable", start=_G[f"Ki_{mode}"], min=0.0),
+        _param(f"Kd_{mode}", f"A.s/{unit_err}", f"Derivative gain of the {what} loop "
+               "(on the measurement)", "tunable", start=_G[f"Kd_{mode}"], min=0.0),
+        _param(f"Tf_{mode}", "s", f"Derivative filter time constant of the {what} loop",
+               "tunable", start=_G[f"Tf_{mode}"], min=0.0, min_exclusive=True),
+        _param(f"i_{mode}_max", "A", f"Output limit |i_{mode}| of the {what} loop",
+               "tunable", start=_G[f"i_{mode}_max"], min=0.0),
+    ]
+
+
+CONTROLLER = BlockInterface(
+    name="Controller",
+    description="Decoupled PID position controller (paper eqs. 10 and 11), sampled",
+    default_step=_C["Ts"],
+    variables=tuple(
+        [
+            _param("Ts", "s", "Sample period; outputs appear one period after their sample",
+                   start=_C["Ts"], min=0.0, min_exclusive=True),
+            # the controller's own model of the sensor geometry (the nominal design
+            # values), not the plant's: a real controller does not know the true a, b
+            _param("a_model", "m", "The controller's model of the magnet distance from the "
+                   "centre along x (eqs. 10, 11; nominal Plant.a)",
+                   start=_P["a"], min=0.0, min_exclusive=True),
+            _param("b_model", "m", "The controller's model of the magnet distance from the "
+                   "centre along y (eqs. 10, 11; nominal Plant.b)",
+                   start=_P["b"], min=0.0, min_exclusive=True),
+            _param("I_bias", "A", "Bias current added to every coil reference", "tunable",
+                   start=_G["I_bias"], min=0.0),
+            _param("i_ref_max", "A", "Largest coil current reference the controller issues "
+                   "(references are in [0, i_ref_max]; its model of CurrentLoop.I_max)",
+                   "tunable", start=_P["I_max"], min=0.0, min_exclusive=True),
+            _param("w_ref", "rad/s", "Bandwidth of the critically damped reference prefilter",
+                   start=_C["w_ref"], min=0.0, min_exclusive=True),
+        ]
+        + _loop_params("z", "m", "heave")
+        + _loop_params("alpha", "rad", "roll")
+        + _loop_params("beta", "rad", "pitch")
+        + vector("gap", INPUT, "continuous", "m", "Measured air gap at magnet {n}",
+                 start=_P["gap_land"])
+        + [
+            Variable("z_cmd", INPUT, "continuous", "m", "Commanded centre gap",
+                     start=_P["gap_nom"], min=0.0),
+            Variable("alpha_cmd", INPUT, "continuous", "rad", "Commanded roll angle"),
+            Variable("beta_cmd", INPUT, "continuous", "rad", "Commanded pitch angle"),
+        ]
+        + vector("i_ref", OUTPUT, "discrete", "A", "Current reference of coil {n}")
+        + [
+            Variable("z_ref", OUTPUT, "discrete", "m", "Gap reference after the prefilter"),
+            Variable("z_est", OUTPUT, "discrete", "m", "Centre gap from the four gaps (eq. 10a)"),
+            Variable("alpha_est", OUTPUT, "discrete", "rad", "Roll from the four gaps (eq. 10b)"),
+            Variable("beta_est", OUTPUT, "discrete", "rad", "Pitch from the four gaps (eq. 10c)"),
+            Variable("i_z", OUTPUT, "discrete", "A", "Heave control current (mode coordinates)"),
+            Variable("i_alpha", OUTPUT, "discrete", "A", "Roll control current"),
+            Variable("i_beta", OUTPUT, "discrete", "A", "Pitch control current"),
+            Variable("steps", OUTPUT, "discrete", "", "Number of doStep calls so far",
+                     type="Integer"),
+        ]
+    ),
+)

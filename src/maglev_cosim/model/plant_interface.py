@@ -1,0 +1,82 @@
+"""The Plant's variables (standard library only; bundled into the Plant FMU)."""
+
+from __future__ import annotations
+
+from . import params
+from .declaration import INPUT, OUTPUT, PARAMETER, BlockInterface, Variable, vector
+from .declaration import param as _param
+
+_P = params.VEHICLE
+
+PLANT = BlockInterface(
+    name="Plant",
+    description="EMS vehicle: rigid body in heave/roll/pitch, four U-magnets with coils, "
+                "landing skids and catcher",
+    default_step=params.PLANT_STEP,
+    variables=tuple(
+        [
+            _param("M", "kg", "Total levitated mass", start=_P["M"], min=0.0,
+                   min_exclusive=True),
+            _param("g", "m/s2", "Gravitational acceleration", start=_P["g"], min=0.0),
+            _param("J_alpha", "kg.m2", "Roll inertia about the x axis through the centre",
+                   start=_P["J_alpha"], min=0.0, min_exclusive=True),
+            _param("J_beta", "kg.m2", "Pitch inertia about the y axis through the centre",
+                   start=_P["J_beta"], min=0.0, min_exclusive=True),
+            _param("a", "m", "Magnet distance from the centre along x", start=_P["a"],
+                   min=0.0, min_exclusive=True),
+            _param("b", "m", "Magnet distance from the centre along y", start=_P["b"],
+                   min=0.0, min_exclusive=True),
+            _param("N", "1", "Turns per magnet", start=_P["N"], min=0.0, min_exclusive=True),
+            _param("A", "m2", "Pole face area per magnet", start=_P["A"], min=0.0,
+                   min_exclusive=True),
+            _param("R", "Ohm", "Coil resistance", start=_P["R"], min=0.0, min_exclusive=True),
+            _param("L_leak", "H", "Leakage inductance per coil (makes no force)",
+                   start=_P["L_leak"], min=0.0),
+            _param("gap_land", "m", "Gap when resting on the landing skids",
+                   start=_P["gap_land"], min=0.0, min_exclusive=True),
+            _param("gap_min", "m", "Gap at the catcher (must be below gap_land)",
+                   start=_P["gap_min"], min=0.0, min_exclusive=True),
+            _param("x_cg", "m", "Centre of gravity offset along x", start=0.0),
+            _param("y_cg", "m", "Centre of gravity offset along y", start=0.0),
+        ]
+        + vector("dx", PARAMETER, "fixed", "m", "Placement error of magnet {n} along x")
+        + vector("dy", PARAMETER, "fixed", "m", "Placement error of magnet {n} along y")
+        + vector("dk", PARAMETER, "fixed", "1",
+                 "Relative force-constant error of magnet {n} (k_n = k (1 + dk[{n}]))",
+                 min=-1.0, min_exclusive=True)
+        + [
+            _param("z0", "m", "Initial centre gap (default: resting on the skids)",
+                   start=_P["gap_land"], min=0.0, min_exclusive=True),
+            _param("alpha0", "rad", "Initial roll angle", start=0.0),
+            _param("beta0", "rad", "Initial pitch angle", start=0.0),
+            _param("h_max", "s", "Largest internal integration step (RK4)",
+                   start=params.PLANT_H_MAX, min=0.0, min_exclusive=True, max=1e-3),
+        ]
+        + vector("v", INPUT, "continuous", "V", "Voltage applied to coil {n}")
+        + [
+            Variable("F_ext", INPUT, "continuous", "N",
+                     "External vertical force on the centre, positive downward (opens gaps)"),
+            Variable("T_alpha", INPUT, "continuous", "N.m", "External roll torque about x"),
+            Variable("T_beta", INPUT, "continuous", "N.m", "External pitch torque about y"),
+        ]
+        + vector("rail", INPUT, "continuous", "m",
+                 "Track irregularity at magnet {n}, added to its gap")
+        + vector("gap", OUTPUT, "continuous", "m", "Air gap at magnet {n} (as its sensor reads)",
+                 depends=("rail[{n}]",), depends_kind=("constant",))
+        + vector("i", OUTPUT, "continuous", "A", "Current in coil {n}", depends=("rail[{n}]",))
+        + [
+            Variable("z", OUTPUT, "continuous", "m", "Air gap at the vehicle centre"),
+            Variable("alpha", OUTPUT, "continuous", "rad", "Roll angle about x"),
+            Variable("beta", OUTPUT, "continuous", "rad", "Pitch angle about y"),
+        ]
+        + vector("F", OUTPUT, "continuous", "N", "Attractive force of magnet {n}",
+                 depends=("rail[{n}]",))
+        + vector("contact", OUTPUT, "discrete", "",
+                 "Stop contact at magnet {n}: 1 on the skid, -1 on the catcher, 0 free",
+                 type="Integer")
+        + [
+            Variable("steps", OUTPUT, "discrete", "", "Number of doStep calls so far",
+                     type="Integer"),
+        ]
+    ),
+)
