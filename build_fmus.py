@@ -6,6 +6,7 @@ ssp/resources/*.ssv parameter sets under resources/).
 
   python build_fmus.py                    # build all
   python build_fmus.py --regenerate-ssp   # rewrite ssp/ from the declarations first
+  python build_fmus.py --write-references # rewrite fmus/*/<Block>_ref.csv first
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ ROOT = Path(__file__).resolve().parent
 sys.path.insert(0, str(ROOT / "src"))  # works from a plain checkout too
 
 from maglev_cosim.cosim import ssp  # noqa: E402
-from maglev_cosim.ems import ssp_writer  # noqa: E402
+from maglev_cosim.ems import reference, ssp_writer  # noqa: E402
 from maglev_cosim.ems.build import build_all  # noqa: E402
 from maglev_cosim.ems.system import SYSTEM_NAME  # noqa: E402
 
@@ -28,7 +29,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=ROOT / "build", help="output folder")
     ap.add_argument("--regenerate-ssp", action="store_true",
                     help="rewrite ssp/ from the interface declarations before packing")
+    ap.add_argument("--write-references", action="store_true",
+                    help="rewrite fmus/<block>/<Block>_ref.csv from the plain models first")
     args = ap.parse_args(argv)
+    if args.write_references:
+        for path in reference.write(ROOT / "fmus"):
+            print(f"wrote {path}")
     if args.regenerate_ssp:
         for path in ssp_writer.write_sources(ROOT / "ssp"):
             print(f"wrote {path}")

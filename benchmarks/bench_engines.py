@@ -26,11 +26,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
-from maglev_cosim.ems.closed_loop import simulate  # noqa: E402
 from maglev_cosim.cosim.engines import ENGINES, run_engine  # noqa: E402
 from maglev_cosim.cosim.master import Simulation  # noqa: E402
-
 from maglev_cosim.ems import scenarios  # noqa: E402
+from maglev_cosim.ems.closed_loop import simulate  # noqa: E402
 
 STOP = 1.5
 
@@ -58,7 +57,7 @@ def main() -> int:
         for e in ENGINES:
             with tempfile.TemporaryDirectory() as out:
                 t = time.perf_counter()
-                subprocess.run([sys.executable, "-m", "maglev_cosim.cli", "run", "lift",
+                subprocess.run([sys.executable, "-m", "maglev_cosim.ems.cli", "run", "lift",
                                 "--ssp", str(args.ssp), "--engine", e, "--no-plot", "--quiet",
                                 "--out", out], check=True, capture_output=True)
                 proc[e].append(time.perf_counter() - t)

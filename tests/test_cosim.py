@@ -80,6 +80,8 @@ def test_internal_agrees_with_the_plain_closed_loop(runs):
         assert np.abs(np.asarray(plain[name]) - r[name]).max() <= 1e-9
 
 
+@pytest.mark.slow
+@pytest.mark.engines
 @pytest.mark.parametrize("engine", ["libcosim", "ecos"])
 def test_compatibility_mode_reproduces_the_engine(runs, engine):
     theirs, ours = runs[(engine, "default")], runs[("internal", engine)]
@@ -87,6 +89,8 @@ def test_compatibility_mode_reproduces_the_engine(runs, engine):
     assert theirs.steps == EXPECTED_STEPS
 
 
+@pytest.mark.slow
+@pytest.mark.engines
 def test_default_mode_and_engines_agree_within_20_um(runs):
     keys = [("internal", "default"), ("libcosim", "default"), ("ecos", "default")]
     for a in keys:
@@ -94,6 +98,7 @@ def test_default_mode_and_engines_agree_within_20_um(runs):
             assert max_gap_difference(runs[a], runs[b]) <= 20e-6
 
 
+@pytest.mark.slow
 def test_modes_differ_where_the_transfer_rule_differs(runs):
     """The ecos rule hands a slow block's output over one base step early."""
     assert max_gap_difference(runs[("internal", "default")], runs[("internal", "ecos")]) > 1e-7
@@ -137,6 +142,7 @@ def _fmu_variant(src, dest, edit):
     return dest
 
 
+@pytest.mark.slow
 def test_replacing_the_controller_by_a_copy_is_bit_identical(system_ssp, fmu_dir, tmp_path, runs):
     copy = shutil.copy(fmu_dir / "Controller.fmu", tmp_path / "MyController.fmu")
     r = run_engine("internal", system_ssp, record=REC, output_interval=2e-4,

@@ -293,6 +293,7 @@ MEMORY_SCRIPT = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("block", BLOCK_NAMES)
 def test_500_instantiations_grow_memory_by_under_1kb_each(fmu_dir, block):
     proc = subprocess.run([sys.executable, "-c", MEMORY_SCRIPT, str(fmu_dir / f"{block}.fmu"),
@@ -329,6 +330,7 @@ def test_pythonfmu_exit_destructor_is_disarmed(fmu_dir):
         assert lib[off:off + 5] == bytes.fromhex("f30f1efac3")  # endbr64; ret
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("copies, runs", [(1, 50), (4, 15)])
 def test_processes_that_load_run_and_free_the_fmus_exit_cleanly(fmu_dir, copies, runs):
     for run in range(runs):

@@ -48,6 +48,7 @@ def run(fmu, calls, tmp):
     return proc
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("block", list(BLOCKS))
 def test_random_call_sequences_never_crash_nor_return_nonfinite_ok(fmu_dir, block,
                                                                     tmp_path_factory):

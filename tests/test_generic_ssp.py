@@ -121,6 +121,7 @@ def test_the_rules_really_differ():
     assert np.abs(expected("default") - expected("ecos")).max() > 1e-3
 
 
+@pytest.mark.engines
 @pytest.mark.parametrize("engine", ["libcosim", "ecos"])
 def test_third_party_engines_on_the_c_fmus(chain, engine):
     pytest.importorskip({"libcosim": "libcosimpy", "ecos": "ecospy"}[engine])

@@ -27,6 +27,7 @@ def test_readme_gives_the_two_commands():
     assert tests.strip() in ci  # CI runs exactly the README's test command
 
 
+@pytest.mark.slow
 def test_main_command_in_a_fresh_clone_writes_csv_and_png(tmp_path):
     if shutil.which("git") is None or not (ROOT / ".git").exists():
         pytest.skip("needs a git checkout")
