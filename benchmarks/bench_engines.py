@@ -28,7 +28,7 @@ sys.path.insert(0, str(ROOT / "src"))
 
 from maglev_cosim.cosim.engines import ENGINES, run_engine  # noqa: E402
 from maglev_cosim.cosim.master import Simulation  # noqa: E402
-from maglev_cosim.ems import scenarios  # noqa: E402
+from maglev_cosim.ems import lift as scenarios  # noqa: E402
 from maglev_cosim.ems.closed_loop import simulate  # noqa: E402
 
 STOP = 1.5

@@ -9,7 +9,7 @@ import pytest
 
 from maglev_cosim.cosim.engines import run_engine
 from maglev_cosim.cosim.master import Simulation
-from maglev_cosim.ems import scenarios
+from maglev_cosim.ems import lift as scenarios
 from maglev_cosim.ems.closed_loop import simulate
 from maglev_cosim.errors import CosimError, SettingsError
 from maglev_cosim.model import params

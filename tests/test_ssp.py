@@ -73,10 +73,10 @@ def test_unknown_connector(ssp_folder):
 
 
 def test_connection_between_mismatched_units(ssp_folder):
-    edit(ssp_folder, r'(<ssd:Connector name="gap\[2\]" kind="output">\s*<ssc:Real unit=)"m"',
+    edit(ssp_folder, r'(<ssd:Connector name="gap_meas\[2\]" kind="output">\s*<ssc:Real unit=)"m"',
          r'\1"V"')
     with pytest.raises(SspError,
-                       match=r"Plant.gap\[2\] -> Controller.gap\[2\]: unit 'V' to 'm'"):
+                       match=r"Plant.gap_meas\[2\] -> Controller.gap\[2\]: unit 'V' to 'm'"):
         ssp.read(ssp_folder)
 
 

@@ -26,6 +26,8 @@ from . import settings, ssp
 from .master import MODES, Progress, Simulation
 from .materialize import materialize
 from .result import Result, structured
+from .signals import Event, InputSignal
+from .signals import to_events as signals_to_events
 
 ENGINES = ("internal", "libcosim", "ecos")
 # the name of the parameter sets in the copy an external engine runs (ecos applies
@@ -41,9 +43,12 @@ def run_engine(engine: str, system: ssp.System | str | Path, stop_time: float | 
                parameters: Mapping[str, float] | None = None,
                step_sizes: Mapping[str, float] | None = None, base_step: float | None = None,
                replace: Mapping[str, str | Path] | None = None, mode: str = "default",
-               progress: Progress | None = None, sim: Simulation | None = None) -> Result:
+               progress: Progress | None = None, sim: Simulation | None = None,
+               events: Iterable[Event] = (), signals: Iterable[InputSignal] = ()) -> Result:
     """Run `system` in `engine`.  `sim` is a Simulation already made from these
-    settings (it is made here otherwise)."""
+    settings (it is made here otherwise).  `events` and `signals` as for
+    `Simulation.run`; libcosim runs them through its own scenario manager, ecos refuses
+    them."""
     if engine not in ENGINES:
         raise SettingsError(f"engine {engine!r} unknown (one of {', '.join(ENGINES)})")
     if engine != "internal" and mode != "default":
@@ -55,11 +60,17 @@ def run_engine(engine: str, system: ssp.System | str | Path, stop_time: float | 
     if sim is None:
         sim = Simulation(system, parameters=parameters, step_sizes=step_sizes,
                          base_step=base_step, replace=replace, mode=mode)
+    events, signals = list(events), list(signals)
     if engine == "internal":
         return sim.run(stop_time, record=record, output_interval=output_interval,
-                       progress=progress)
+                       progress=progress, events=events, signals=signals)
+    if engine == "ecos" and (events or signals):
+        raise SettingsError("ecos cannot run this scenario's events and signals: ecospy's "
+                            "scenario loading from a file is broken (it opens the literal "
+                            "path 'utf-8') and an action off its step grid never fires; "
+                            "run it with --engine internal or --engine libcosim")
     return _run_external(engine, sim, stop_time, record, output_interval,
-                         dict(parameters or {}), dict(replace or {}))
+                         dict(parameters or {}), dict(replace or {}), events, signals)
 
 
 def engine_available(engine: str) -> str | None:
@@ -74,9 +85,57 @@ def engine_available(engine: str) -> str | None:
     return None
 
 
+def export_package(sim: Simulation, dest: Path, name: str, stop_time: float | None,
+                   parameters: dict, replace: dict, events: list[Event],
+                   signals: list[InputSignal], description: str = "",
+                   folder: Path | None = None) -> tuple[Path, Path | None]:
+    """A self-contained package that libcosim runs without this project: `dest/name.ssp`
+    (the system with the overrides, step sizes and replacements written in) and, when
+    there are events or signals, `dest/name.json` in libcosim's scenario format (signals
+    as events at their component's step rate).  With `folder`, the unpacked system is
+    also left there.  Returns the two paths."""
+    import zipfile
+
+    from . import libcosim_scenario
+
+    plan = settings.run_ticks(sim.system, sim.base_step,
+                              {n: c.ticks for n, c in sim.comps.items()}, stop_time, None)
+    dest = Path(dest)
+    dest.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="export_") as tmp:
+        unpacked = folder or Path(tmp) / "system"
+        materialize(sim.system, unpacked, parameters=parameters, step_sizes=sim.step_sizes,
+                    base_step=sim.base_step, replace=replace,
+                    parameter_set_name=_SET_NAME)
+        archive = dest / f"{name}.ssp"
+        with zipfile.ZipFile(archive, "w", zipfile.ZIP_DEFLATED) as z:
+            for f in sorted(unpacked.rglob("*")):
+                if f.is_file():
+                    z.write(f, f.relative_to(unpacked).as_posix())
+    scenario = None
+    if events or signals:
+        steps = sim.step_sizes
+        all_events = [(e.time, e.component, e.variable, e.value) for e in events]
+        for s in signals:
+            all_events += [(e.time, e.component, e.variable, e.value) for e in
+                           signals_to_events(s, plan.start_time, plan.stop_time,
+                                             steps[s.component])]
+        types = {(e[1], e[2]): _scenario_type(sim.comps[e[1]].fmu.var(e[2]).type)
+                 for e in all_events}
+        scenario = libcosim_scenario.write(
+            dest / f"{name}.json", all_events, plan.stop_time, description, types, steps,
+            base_step=sim.base_step, start_time=plan.start_time)
+    return archive, scenario
+
+
+def _scenario_type(fmi_type: str) -> str:
+    return {"Enumeration": "Integer"}.get(fmi_type, fmi_type)
+
+
 def _run_external(engine: str, sim: Simulation, stop_time: float | None,
                   record: Iterable[str] | None, output_interval: float | None,
-                  parameters: dict, replace: dict) -> Result:
+                  parameters: dict, replace: dict, events: list[Event] | None = None,
+                  signals: list[InputSignal] | None = None) -> Result:
     missing = engine_available(engine)
     if missing:
         raise SettingsError(missing)
@@ -93,15 +152,17 @@ def _run_external(engine: str, sim: Simulation, stop_time: float | None,
             raise SettingsError(f"record {key}: no such component variable")
         pairs.append([key, sim.comps[comp].fmu.variables[var].type])
     with tempfile.TemporaryDirectory(prefix=f"{engine}_") as tmp:
-        folder = materialize(system, Path(tmp) / "system", parameters=parameters,
-                             step_sizes=sim.step_sizes, base_step=base, replace=replace,
-                             parameter_set_name=_SET_NAME)
+        folder = Path(tmp) / "system"
+        # the same package `maglev-cosim export` writes, run from its unpacked system
+        _, scenario = export_package(sim, Path(tmp) / "package", "run", stop_time,
+                                     parameters, replace, events or [], signals or [],
+                                     folder=folder)
         out = Path(tmp) / "rows.npy"
         cmd = [sys.executable, "-m", "maglev_cosim.cosim.third_party", engine, str(folder),
                "--base-step", repr(base), "--ticks", str(plan.n_ticks),
                "--every", str(plan.every), "--record", json.dumps(pairs),
                "--components", json.dumps(list(sim.comps)), "--parameter-set", _SET_NAME,
-               "--out", str(out)]
+               "--out", str(out)] + (["--scenario", str(scenario)] if scenario else [])
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0 or not out.exists():
             tail = "\n".join((proc.stderr or proc.stdout).strip().splitlines()[-8:])

@@ -87,6 +87,7 @@ class RawFunctions(NamedTuple):
     get_real: Callable[..., int]
     set_real: Callable[..., int]
     get_integer: Callable[..., int]
+    set_integer: Callable[..., int]
 
 
 _VR_ARRAY = POINTER(c_uint)
@@ -95,6 +96,7 @@ _PROTOTYPES = {
     "fmi2GetReal": CFUNCTYPE(c_int, c_void_p, _VR_ARRAY, ctypes.c_size_t, POINTER(c_double)),
     "fmi2SetReal": CFUNCTYPE(c_int, c_void_p, _VR_ARRAY, ctypes.c_size_t, POINTER(c_double)),
     "fmi2GetInteger": CFUNCTYPE(c_int, c_void_p, _VR_ARRAY, ctypes.c_size_t, POINTER(c_int)),
+    "fmi2SetInteger": CFUNCTYPE(c_int, c_void_p, _VR_ARRAY, ctypes.c_size_t, POINTER(c_int)),
 }
 
 
@@ -153,7 +155,7 @@ class Instance:
         """The FMU's own C functions for a fast loop (each call returns an fmi2Status)."""
         dll = self._slave.dll
         fns = [_PROTOTYPES[n]((n, dll)) for n in ("fmi2DoStep", "fmi2GetReal", "fmi2SetReal",
-                                                   "fmi2GetInteger")]
+                                                   "fmi2GetInteger", "fmi2SetInteger")]
         return RawFunctions(self._slave.component, *fns)
 
     # ------------------------------------------------------------ by name

@@ -48,8 +48,9 @@ from ..errors import CosimError, FmuError, SettingsError
 from . import settings, ssp
 from .checks import check_ports
 from .fmu import STATUS, Fmu, Instance
-from .ports import Port, instrument
+from .ports import Drive, Port, instrument
 from .result import Result, structured
+from .signals import Event, InputSignal
 
 MODES = ("default", "libcosim", "ecos")
 # a phase table (which components are due at each tick of the lcm of their steps) is
@@ -122,6 +123,12 @@ class Simulation:
                     problems.append(f"override {key} = {value!r}: component {comp} has no "
                                     f"parameter or input {var!r}")
                     continue
+                con = self.connected_inputs.get((comp, var))
+                if con is not None:
+                    problems.append(f"override {key} = {value!r}: {key} is a connected input "
+                                    f"(fed by {con.start_element}.{con.start_connector}); "
+                                    "only parameters and unconnected inputs can be set")
+                    continue
                 self.comps[comp].parameters[var] = value
         if problems:
             raise CosimError("; ".join(problems))
@@ -150,20 +157,85 @@ class Simulation:
                 for v in comp.fmu.md.modelVariables if v.causality == "output"]
 
     # ---------------------------------------------------------------- running
+    def check_drive(self, component: str, variable: str, what: str,
+                    tunable_parameters: bool) -> str | None:
+        """Why `component.variable` cannot be driven during a run, or None: it must be an
+        unconnected input (or, for events, a tunable parameter)."""
+        key = f"{component}.{variable}"
+        if component not in self.comps:
+            return f"{what} {key}: no component {component!r}"
+        v = self.comps[component].fmu.variables.get(variable)
+        if v is None:
+            return f"{what} {key}: component {component} has no variable {variable!r}"
+        if v.type not in ("Real", "Integer", "Enumeration"):
+            return f"{what} {key}: a {v.type} variable cannot be driven"
+        con = self.connected_inputs.get((component, variable))
+        if con is not None:
+            return (f"{what} {key}: a connected input (fed by {con.start_element}."
+                    f"{con.start_connector}); only unconnected inputs can be driven")
+        if v.causality == "input":
+            return None
+        if v.causality == "parameter" and tunable_parameters:
+            if v.variability == "tunable":
+                return None
+            return (f"{what} {key}: a {v.variability} parameter cannot change during a run "
+                    "(only tunable ones)")
+        return f"{what} {key}: {v.causality}s cannot be set"
+
+    def _drives(self, plan: settings.RunTicks, events: Iterable[Event],
+                signals: Iterable[InputSignal]) -> dict[str, tuple[list, list]]:
+        problems = []
+        out: dict[str, tuple[list, list]] = {}
+        for e in events:
+            why = self.check_drive(e.component, e.variable, "event", True)
+            if why is None and not plan.start_time <= e.time <= plan.stop_time:
+                why = (f"event {e.component}.{e.variable} at t = {e.time!r} s: outside the "
+                       f"run [{plan.start_time!r}, {plan.stop_time!r}] s")
+            if why:
+                problems.append(why)
+                continue
+            tick = max(0, math.ceil((e.time - plan.start_time) / plan.base_step - 1e-9))
+            out.setdefault(e.component, ([], []))[0].append((tick, e.variable, e.value))
+        seen = set()
+        for s in signals:
+            why = self.check_drive(s.component, s.variable, "signal", False)
+            key = (s.component, s.variable)
+            if why is None and key in seen:
+                why = f"signal {s.component}.{s.variable}: driven by two signals"
+            if why is None and self.comps[s.component].fmu.var(s.variable).type != "Real":
+                why = f"signal {s.component}.{s.variable}: signals drive Real inputs only"
+            if why:
+                problems.append(why)
+                continue
+            seen.add(key)
+            out.setdefault(s.component, ([], []))[1].append((s.variable, s.signal))
+        if problems:
+            raise SettingsError("; ".join(problems))
+        return out
+
     def run(self, stop_time: float | None = None, record: Iterable[str] | None = None,
             output_interval: float | None = None, progress: Progress | None = None,
-            time_calls: bool = False) -> Result:
+            time_calls: bool = False, events: Iterable[Event] = (),
+            signals: Iterable[InputSignal] = ()) -> Result:
         """Run from the start time to `stop_time`; record `record` ("Component.variable",
         default: every output) every `output_interval` (default: the base step).
+        `events` set a variable from the first step of its component at or after their
+        time; `signals` drive unconnected inputs at every step start of their component.
         `time_calls` measures the time spent inside each FMI function (for benchmarks;
         it adds a little overhead of its own)."""
         plan = settings.run_ticks(self.system, self.base_step,
                                   {n: c.ticks for n, c in self.comps.items()},
                                   stop_time, output_interval)
         names = list(record) if record is not None else self.outputs()
+        drives = self._drives(plan, list(events), list(signals))
+        for _, sigs in drives.values():
+            for _, sig in sigs:
+                sig.reset()
         try:
             self._instantiate()
             ports = self._plan(names)
+            for name, (evs, sigs) in drives.items():
+                ports[name].drive = Drive(ports[name], evs, sigs)
             for p in ports.values():
                 p.on_error = self._raise
             timers = instrument(ports) if time_calls else None
@@ -294,6 +366,9 @@ class Simulation:
             p.fetch_recorded()
         for p in comps:  # ... and the inputs as propagated during it
             p.push(None)
+        for p in comps:  # events and signals at the start
+            if p.drive is not None:
+                p.drive.apply(0, t0)
         sample(0)
         start = _time.perf_counter()
         if self.mode == "ecos":
@@ -345,6 +420,8 @@ def _run_default(comps: list[Port], due_at: Callable[[int], list[Port]],
                     p.fetch_recorded()
             for p in due:
                 p.push(tick if only_finishing else None)
+                if p.drive is not None:
+                    p.drive.apply(tick, t)
             if tick % every == 0:
                 sample(tick)
         for p in due:
@@ -377,8 +454,11 @@ def _run_ecos(comps: list[Port], due_at: Callable[[int], list[Port]],
             p.fetch()  # ecos: the latest outputs, whatever time they belong to
             if (-(tick + 1)) % every < p.ticks:
                 p.fetch_recorded()
-        for p in due_at(tick + 1):  # transferred after every base step
+        nxt = tick + 1
+        for p in due_at(nxt):  # transferred after every base step
             p.push(None)
+            if p.drive is not None and nxt < n_ticks:
+                p.drive.apply(nxt, t0 + nxt * base)
         if (tick + 1) % every == 0:
             sample(tick + 1)
         if progress is not None and (tick + 1) % report == 0:

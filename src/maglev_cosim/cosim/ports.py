@@ -28,6 +28,7 @@ class Port:
         self.c = raw.component
         self.do_step, self.get_real = raw.do_step, raw.get_real
         self.set_real, self.get_int = raw.set_real, raw.get_integer
+        self.set_int = raw.set_integer
         vr = inst.fmu.var
 
         def refs(names: list[str]) -> object:
@@ -46,6 +47,7 @@ class Port:
         self.steps = 0
         self.calls = 0
         self.on_error: Callable[..., None] = lambda *a, **k: None
+        self.drive: Drive | None = None  # events and signals on this component
 
     def buffer_of(self, var: str) -> tuple[object, int] | None:
         """The buffer and slot that hold a variable's latest value, if any."""
@@ -121,3 +123,45 @@ def instrument(ports: dict[str, Port]) -> dict:
 
             setattr(p, attr, timed)
     return timers
+
+
+class Drive:
+    """Events and signals of one component, applied at its step starts: every event due
+    by then (once), then every signal at the step start time."""
+
+    def __init__(self, port: Port, events: list[tuple[int, str, float]],
+                 signals: list[tuple[str, object]]) -> None:
+        fmu = port.inst.fmu
+        self.port = port
+        # (tick, variable, type, value), in time order (stable for equal ticks)
+        self.events = sorted(((tick, var, fmu.var(var).type, value)
+                              for tick, var, value in events), key=lambda e: e[0])
+        self.next = 0
+        self.sig = [s for _, s in signals]
+        self.sig_names = [v for v, _ in signals]
+        self.sig_vr = (c_uint * len(signals))(*[fmu.var(v).valueReference for v, _ in signals])
+        self.sig_val = (c_double * len(signals))()
+
+    def apply(self, tick: int, t: float) -> None:
+        p = self.port
+        ev = self.events
+        while self.next < len(ev) and ev[self.next][0] <= tick:
+            _, var, typ, value = ev[self.next]
+            self.next += 1
+            vr = (c_uint * 1)(p.inst.fmu.var(var).valueReference)
+            p.calls += 1
+            if typ == "Real":
+                st = p.set_real(p.c, vr, 1, (c_double * 1)(value))
+            else:
+                st = p.set_int(p.c, vr, 1, (c_int * 1)(int(value)))
+            if st > _FMI_WARNING:
+                p.on_error(p.name, f"setting {var} = {value!r} (event at t = {t!r})", st)
+        if self.sig:
+            val = self.sig_val
+            for k, s in enumerate(self.sig):
+                val[k] = s.value(t)
+            p.calls += 1
+            st = p.set_real(p.c, self.sig_vr, len(self.sig), val)
+            if st > _FMI_WARNING:
+                p.on_error(p.name, f"setting the signals {', '.join(self.sig_names)} at "
+                           f"t = {t!r}", st)

@@ -7,8 +7,8 @@ recorded values to a .npy file; the parent never mixes two engines' FMU librarie
 Recording: after initialization and then after every `every`-th base step, the listed
 variables ("Component.variable") are read through the engine's own getters.
 
-Generic: imports nothing of any model, and not even the rest of this package (the
-child process loads only the engine).
+Generic: imports nothing of any model; of this package only the libcosim scenario
+loader (standard library).
 """
 
 from __future__ import annotations
@@ -62,7 +62,8 @@ def run_ecos(folder: str, base: float, n_ticks: int, every: int, record: list[st
 
 
 def run_libcosim(folder: str, base: float, n_ticks: int, every: int, record: list[str],
-                 types: list[str], components: list[str], parameter_set: str) -> dict:
+                 types: list[str], components: list[str], parameter_set: str,
+                 scenario: str | None = None) -> dict:
     from libcosimpy import _internal
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
@@ -81,6 +82,10 @@ def run_libcosim(folder: str, base: float, n_ticks: int, every: int, record: lis
             for n, i in index.items()}
     last = CosimObserver.create_last_value()
     ex.add_observer(last)
+    if scenario:
+        from .libcosim_scenario import load_into
+
+        load_into(ex, scenario)
     # one getter per recorded variable, grouped by slave and type for few calls
     groups: dict[tuple[int, bool], list[tuple[int, int]]] = {}
     for col, (name, typ) in enumerate(zip(record, types, strict=True)):
@@ -130,12 +135,18 @@ def main(argv: list[str] | None = None) -> int:
                     help="JSON list of [Component.variable, FMI type]")
     ap.add_argument("--components", required=True, help="JSON list of component names")
     ap.add_argument("--parameter-set", required=True, help="name of the parameter sets")
+    ap.add_argument("--scenario", default=None, help="libcosim scenario file (libcosim only)")
     ap.add_argument("--out", required=True, help=".npy for the rows; .json beside it")
     a = ap.parse_args(argv)
     pairs = json.loads(a.record)
-    res = ENGINES[a.engine](a.folder, a.base_step, a.ticks, a.every,
-                            [p[0] for p in pairs], [p[1] for p in pairs],
-                            json.loads(a.components), a.parameter_set)
+    args = (a.folder, a.base_step, a.ticks, a.every, [p[0] for p in pairs],
+            [p[1] for p in pairs], json.loads(a.components), a.parameter_set)
+    if a.scenario:
+        if a.engine != "libcosim":
+            raise SystemExit("--scenario is for libcosim")
+        res = run_libcosim(*args, scenario=a.scenario)
+    else:
+        res = ENGINES[a.engine](*args)
     np.save(a.out, np.asarray(res["rows"], dtype=float))
     Path(a.out).with_suffix(".json").write_text(json.dumps(
         {"wall": res["wall"], "steps": res["steps"]}))

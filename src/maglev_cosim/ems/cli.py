@@ -1,34 +1,42 @@
 """maglev-cosim: run co-simulation scenarios of the EMS vehicle.
 
+  maglev-cosim scenarios                      # the scenario library
   maglev-cosim run lift                       # the paper's lift on build/EMSVehicle.ssp
-  maglev-cosim run lift --set Plant.M=220 --step Controller=4e-4
-  maglev-cosim run lift --replace Controller=MyController.fmu
-  maglev-cosim run lift --engine libcosim     # the same .ssp through libcosim
+  maglev-cosim run payload-drop --engine libcosim
+  maglev-cosim run my_scenario.toml --set Plant.M=220 --step Controller=4e-4
+  maglev-cosim run --all --out report/        # the library, with report.md
+  maglev-cosim export force-step pkg/         # .ssp + libcosim scenario, standalone
+
+Exit status: 0 the runs completed (with --check: and met every limit), 1 a run failed
+(or, with --check, missed a limit), 2 the input cannot be used (the message says why).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import math
 import sys
 from pathlib import Path
 
 from ..cosim.engines import ENGINES
 from ..cosim.master import MODES
-from . import scenarios
+from ..errors import MaglevError, UserError
 from .system import MODEL_COPIES, SYSTEM_NAME
+
+DEFAULT_SSP = Path("build") / f"{SYSTEM_NAME}.ssp"
 
 
 def _pairs(items: list[str], what: str, convert: type = float) -> dict:
     out = {}
     for item in items:
         key, sep, value = item.partition("=")
-        if not sep or not key:
-            raise SystemExit(f"maglev-cosim: {what} {item!r}: write NAME=VALUE")
+        if not sep or not key or not value:
+            raise UserError(f"{what} {item!r}: write NAME=VALUE")
         try:
             out[key] = convert(value)
         except ValueError:
-            raise SystemExit(f"maglev-cosim: {what} {item!r}: {value!r} is not a number") \
-                from None
+            raise UserError(f"{what} {item!r}: {value!r} is not a number") from None
     return out
 
 
@@ -47,53 +55,139 @@ def _model_copy_warnings(overrides: dict[str, float]) -> list[str]:
     return out
 
 
-def run(args: argparse.Namespace) -> int:
-    from ..cosim.engines import run_engine
-    from ..cosim.master import Simulation
-    from ..errors import MaglevError, UserError
+def _title(outcome: object, args: argparse.Namespace) -> str:
+    s = outcome.settings
+    parts = [outcome.scenario.name, f"engine {s['engine']}"]
+    if s.get("mode") and s["mode"] != "default":
+        parts.append(f"mode {s['mode']}")
+    if s["overrides"]:
+        parts.append(", ".join(f"{k}={v:g}" for k, v in s["overrides"].items()))
+    parts.append(f"0 to {s['stop_time']:g} s")
+    return " | ".join(parts)
 
-    scen = scenarios.SCENARIOS[args.scenario]
-    overrides = {**scen.overrides, **_pairs(args.set, "--set")}
+
+def _metric_lines(metrics: dict[str, dict]) -> list[str]:
+    lines = []
+    for label, m in metrics.items():
+        lim = []
+        if m["min"] is not None:
+            lim.append(f">= {m['min']:.6g}")
+        if m["max"] is not None:
+            lim.append(f"<= {m['max']:.6g}")
+        verdict = "" if m["pass"] is None else ("  pass" if m["pass"] else "  FAIL")
+        value = "n/a" if m["value"] is None else f"{m['value']:.6g} {m['unit']}"
+        lines.append(f"  {label:28s} {value}"
+                     + (f"  (limit {' and '.join(lim)})" if lim else "") + verdict
+                     + (f"  [{m['not_computed']}]" if "not_computed" in m else ""))
+    return lines
+
+
+def _run_one(scn: object, args: argparse.Namespace, out: Path) -> tuple[int, object]:
+    from . import scenario as sc
+    from .lift import lift_metrics
+    from .plots import plot_figure6
+
+    overrides = _pairs(args.set, "--set")
     step_sizes = _pairs(args.step, "--step")
     replace = _pairs(args.replace, "--replace", str)
-    stop = args.stop_time if args.stop_time is not None else scen.stop_time
-    ssp_path = Path(args.ssp)
-    if not ssp_path.exists():
-        print(f"maglev-cosim: {ssp_path} not found; build it first: python build_fmus.py",
-              file=sys.stderr)
-        return 2
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    print(f"{scen.name}: {scen.description}")
-    print(f"  system {ssp_path}, engine {args.engine}"
+    for key, value in replace.items():
+        if not Path(value).is_file():
+            raise UserError(f"--replace {key}={value}: no FMU file {value!r}")
+    print(f"{scn.name}: {scn.description}")
+    ssp = Path(args.ssp) if args.ssp else None
+    print(f"  system {ssp or scn.system or DEFAULT_SSP}, engine {args.engine}"
           + (f", transfer mode {args.mode}" if args.engine == "internal" else ""))
-    for line in _model_copy_warnings(overrides):
+    for line in _model_copy_warnings({**scn.parameters, **overrides}):
         print(f"  {line}", file=sys.stderr)
-    try:
-        sim = Simulation(ssp_path, parameters=overrides, step_sizes=step_sizes,
-                         base_step=args.base_step, replace=replace,
-                         mode=args.mode if args.engine == "internal" else "default")
-        result = run_engine(args.engine, sim.system, stop_time=stop,
-                            record=scenarios.LIFT_RECORD, output_interval=args.output_interval,
-                            parameters=overrides, replace=replace, mode=args.mode,
-                            progress=None if args.quiet else _progress, sim=sim)
-    except UserError as exc:
-        print(f"maglev-cosim: {exc}", file=sys.stderr)
-        return 2
-    except MaglevError as exc:
-        print(f"maglev-cosim: {exc}", file=sys.stderr)
-        return 1
-    csv_path = result.to_csv(out / f"{scen.name}.csv")
-    target = float(sim.start_value("Controller.z_cmd"))
-    metrics = scenarios.lift_metrics(result.data, target)
-    print(metrics.text())
-    print(f"  simulation loop {result.wall_seconds:.2f} s wall for {stop:g} s; "
-          f"doStep calls: " + ", ".join(f"{k} {v}" for k, v in result.steps.items()))
+    outcome = sc.run(scn, ssp=ssp, engine=args.engine, overrides=overrides,
+                     step_sizes=step_sizes, base_step=args.base_step, replace=replace,
+                     mode=args.mode, stop_time=args.stop_time,
+                     output_interval=args.output_interval,
+                     progress=None if args.quiet else _progress)
+    result = outcome.result
+    csv_path = result.to_csv(out / f"{scn.name}.csv")
+    if not math.isnan(outcome.target) and "Plant.gap[1]" in result.names:
+        print(lift_metrics(result.data, outcome.target).text())
+    if outcome.metrics:
+        print("  metrics:")
+        print("\n".join(_metric_lines(outcome.metrics)))
+    print(f"  simulation loop {result.wall_seconds:.2f} s wall for "
+          f"{outcome.settings['stop_time']:g} s; doStep calls: "
+          + ", ".join(f"{k} {v}" for k, v in result.steps.items()))
+    summary = out / "summary.json"
+    summary.write_text(json.dumps(outcome.summary(), indent=2, default=float) + "\n")
     print(f"wrote {csv_path}")
-    if not args.no_plot:
-        png = scenarios.plot_figure6(result.data, out / f"{scen.name}.png",
-                                     f"{scen.description.split(':')[0]} ({args.engine})")
+    print(f"wrote {summary}")
+    if not args.no_plot and "Plant.z" in result.names:
+        png = plot_figure6(result.data, out / f"{scn.name}.png", _title(outcome, args))
         print(f"wrote {png}")
+    return (1 if args.check and not outcome.passed else 0), outcome
+
+
+def _report(outcomes: list[tuple[object, object]], out: Path) -> Path:
+    lines = ["# Scenario report", "",
+             "| scenario | metric | value | limit | result |", "|---|---|---|---|---|"]
+    for scn, o in outcomes:
+        if isinstance(o, str):
+            lines.append(f"| {scn.name} | (run failed) | {o} | | **FAIL** |")
+            continue
+        if not o.metrics:
+            lines.append(f"| {scn.name} | (no metrics) | | | |")
+        for label, m in o.metrics.items():
+            lim = " and ".join(x for x in (
+                f">= {m['min']:.4g}" if m["min"] is not None else "",
+                f"<= {m['max']:.4g}" if m["max"] is not None else "") if x)
+            verdict = "" if m["pass"] is None else ("pass" if m["pass"] else "**FAIL**")
+            value = "n/a" if m["value"] is None else f"{m['value']:.4g} {m['unit']}"
+            lines.append(f"| {scn.name} | {label} | {value} | {lim} | {verdict} |")
+    lines.append("")
+    for scn, o in outcomes:
+        if not isinstance(o, str):
+            lines += [f"## {scn.name}", "", scn.description, "",
+                      f"![{scn.name}]({scn.name}/{scn.name}.png)", ""]
+    path = out / "report.md"
+    path.write_text("\n".join(lines))
+    return path
+
+
+def run(args: argparse.Namespace) -> int:
+    from . import scenario as sc
+
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out {out}: exists and is not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"--out {out}: cannot make the folder ({exc.strerror})") from None
+    if args.all:
+        if args.scenario:
+            raise UserError("give a scenario or --all, not both")
+        rc, outcomes = 0, []
+        for name in sc.library():
+            scn = sc.find(name)
+            (out / name).mkdir(exist_ok=True)
+            try:
+                code, o = _run_one(scn, args, out / name)
+            except MaglevError as exc:
+                print(f"maglev-cosim: {scn.name}: {exc}", file=sys.stderr)
+                code, o = 1, str(exc).replace("|", "/")
+            rc = max(rc, code)
+            outcomes.append((scn, o))
+        print(f"wrote {_report(outcomes, out)}")
+        return rc
+    if not args.scenario:
+        raise UserError("name a scenario (maglev-cosim scenarios lists them) or give --all")
+    code, _ = _run_one(sc.find(args.scenario), args, out)
+    return code
+
+
+def list_scenarios(args: argparse.Namespace) -> int:
+    from . import scenario as sc
+
+    for name, path in sc.library().items():
+        scn = sc.load(path)
+        print(f"{name:22s} {scn.stop_time:5g} s  {scn.description}")
     return 0
 
 
@@ -102,13 +196,17 @@ def main(argv: list[str] | None = None) -> int:
                                  formatter_class=argparse.RawDescriptionHelpFormatter,
                                  epilog="\n".join(__doc__.splitlines()[1:]))
     sub = ap.add_subparsers(dest="command", required=True)
-    r = sub.add_parser("run", help="run a scenario")
-    r.add_argument("scenario", choices=sorted(scenarios.SCENARIOS))
-    r.add_argument("--ssp", default=str(Path("build") / f"{SYSTEM_NAME}.ssp"),
-                   help="system (.ssp or folder)")
-    r.add_argument("--out", default="out", help="output folder for the CSV and PNG")
+    sub.add_parser("scenarios", help="list the scenario library")
+    r = sub.add_parser("run", help="run a scenario (a library name or a .toml file)")
+    r.add_argument("scenario", nargs="?", help="library name or path to a .toml file")
+    r.add_argument("--all", action="store_true", help="run the whole library, write a report")
+    r.add_argument("--check", action="store_true",
+                   help="exit with status 1 when a scenario misses one of its limits")
+    r.add_argument("--ssp", default=None,
+                   help=f"system (.ssp or folder; default the scenario's, else {DEFAULT_SSP})")
+    r.add_argument("--out", default="out", help="output folder for CSV, JSON and PNG")
     r.add_argument("--stop-time", type=float, default=None, help="seconds")
-    r.add_argument("--output-interval", type=float, default=2e-4, help="seconds")
+    r.add_argument("--output-interval", type=float, default=None, help="seconds")
     r.add_argument("--set", action="append", default=[], metavar="COMP.VAR=VALUE",
                    help="override a parameter or an unconnected input's start value")
     r.add_argument("--step", action="append", default=[], metavar="COMP=SECONDS",
@@ -122,7 +220,16 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--no-plot", action="store_true")
     r.add_argument("--quiet", action="store_true", help="no progress lines")
     args = ap.parse_args(argv)
-    return run(args)
+    try:
+        if args.command == "scenarios":
+            return list_scenarios(args)
+        return run(args)
+    except UserError as exc:
+        print(f"maglev-cosim: {exc}", file=sys.stderr)
+        return 2
+    except MaglevError as exc:
+        print(f"maglev-cosim: {exc}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

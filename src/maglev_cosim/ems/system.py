@@ -56,12 +56,13 @@ STOP_TIME = params.LIFT_STOP_TIME
 # every parameter set carries this one name: ecos applies the sets of one name only
 PARAMETER_SET_NAME = "initialValues"
 
-# The wiring of the reference: (from block, output) -> (to block, input)
+# The wiring: (from block, output) -> (to block, input); the controller and the current
+# loop see the sensors' readings, never the true values
 CONNECTIONS: tuple[tuple[str, str, str, str], ...] = tuple(
     [("Controller", f"i_ref[{n}]", "CurrentLoop", f"i_ref[{n}]") for n in range(1, 5)]
-    + [("Plant", f"i[{n}]", "CurrentLoop", f"i[{n}]") for n in range(1, 5)]
+    + [("Plant", f"i_meas[{n}]", "CurrentLoop", f"i[{n}]") for n in range(1, 5)]
     + [("CurrentLoop", f"v[{n}]", "Plant", f"v[{n}]") for n in range(1, 5)]
-    + [("Plant", f"gap[{n}]", "Controller", f"gap[{n}]") for n in range(1, 5)]
+    + [("Plant", f"gap_meas[{n}]", "Controller", f"gap[{n}]") for n in range(1, 5)]
 )
 
 # Facts of the plant that another block keeps its own model of, by design: the

@@ -116,7 +116,7 @@ class BlockSlave(Fmi2Slave):
                         v = int(v) if v == v else 0
                     out.append(v)
             elif where == 1:
-                out.append(self._u[k])
+                out.append(int(self._u[k]) if typ == "Integer" else self._u[k])
             else:
                 out.append(self._params[k])
         return out

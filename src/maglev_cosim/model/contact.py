@@ -1,9 +1,11 @@
 """The landing skids and the catcher: rigid, one-sided, perfectly inelastic stops
 (standard library only; bundled into the Plant FMU).
 
-A stop point n has the gap ``G_n q`` with ``G_n = (1, y_n, x_n)`` for the
-generalised coordinates q = (z, alpha, beta).  The skids hold it at most at
-``gap_land`` (side s = +1), the catcher at least at ``gap_min`` (s = -1).
+A stop point n (a magnet, at its actual position (x_n, y_n)) has the gap
+``G_n q + r_n`` with ``G_n = (1, y_n, x_n)`` for the generalised coordinates
+q = (z, alpha, beta) and the rail offset r_n there: the skids and the catcher
+belong to the track.  The skids hold the gap at most at ``gap_land`` (side
+s = +1), the catcher at least at ``gap_min`` (s = -1).
 Contact forces come from a small linear complementarity problem (LCP) solved by
 enumeration, impacts from the same LCP on velocities; the plant locates impact
 instants inside its step by bisection, so there is no penetration and no
@@ -48,14 +50,18 @@ def solve(a: list[list[float]], b: list[float]) -> list[float] | None:
 
 class Stops:
     """Stop points with rows `points[n] = (1, y_n, x_n)` of the gap map, limits
-    {+1: gap_land, -1: gap_min}, and `minv_times(v)` = M^-1 v of the body."""
+    {+1: gap_land, -1: gap_min}, and `minv_times(v)` = M^-1 v of the body.  `a`, `b`:
+    when the points sit exactly at (-a, +b), (-a, -b), (+a, +b), (+a, -b), poses on
+    three or four stops follow from eq. 10 in closed form."""
 
     def __init__(self, points: list[tuple[float, float, float]], gap_land: float,
                  gap_min: float, minv_times: Callable[[tuple | list], list[float]],
-                 a: float, b: float) -> None:
+                 a: float, b: float, rail: list[float] | None = None) -> None:
         self.points = points
         self.lim = {1: gap_land, -1: gap_min}
         self.a, self.b = a, b
+        self.r = list(rail) if rail is not None else [0.0] * 4
+        self.nominal = [(p[1], p[2]) for p in points] == [(b, -a), (-b, -a), (b, a), (-b, a)]
         # Minv G^T for each stop point, and G Minv G^T (the contact compliance)
         self.mg = [minv_times(gs) for gs in points]
         self.w = [[sum(points[r][c] * self.mg[s][c] for c in range(3)) for s in range(4)]
@@ -63,14 +69,15 @@ class Stops:
         self._inverses: dict[tuple, list[list[float]] | None] = {}
 
     def gap(self, q: list[float], n: int) -> float:
+        """The gap at stop point n, the rail included."""
         gs = self.points[n]
-        return gs[0] * q[0] + gs[1] * q[1] + gs[2] * q[2]
+        return gs[0] * q[0] + gs[1] * q[1] + gs[2] * q[2] + self.r[n]
 
     def phi(self, q: list[float], n: int, s: int) -> float:
         """Signed stop distance of point n against side s (skid +1, catcher -1); > 0
         penetrates."""
         gs = self.points[n]
-        return s * (gs[0] * q[0] + gs[1] * q[1] + gs[2] * q[2] - self.lim[s])
+        return s * (gs[0] * q[0] + gs[1] * q[1] + gs[2] * q[2] + self.r[n] - self.lim[s])
 
     def phid(self, qd: list[float], n: int, s: int) -> float:
         gs = self.points[n]
@@ -117,10 +124,10 @@ class Stops:
         """Stop points on a stop and not moving away from it."""
         z, al, be = q
         vz, va, vb = qd
-        land, low = self.lim[1], self.lim[-1]
+        land, low, r = self.lim[1], self.lim[-1], self.r
         out = []
         for n, (_, y, x) in enumerate(self.points):
-            g = z + y * al + x * be
+            g = z + y * al + x * be + r[n]
             if g - land > -TOL_POS and vz + y * va + x * vb > -TOL_VEL:
                 out.append((n, 1))
             elif low - g > -TOL_POS and -(vz + y * va + x * vb) > -TOL_VEL:
@@ -144,11 +151,18 @@ class Stops:
         if not active:
             return q, qd
         pts = {n for n, _ in active}
+        if len(pts) >= 3 and not self.nominal:
+            # fully supported: the pose from three of the stop heights
+            rows = sorted({n: s for n, s in active}.items())[:3]
+            q3 = solve([list(self.points[n]) for n, _ in rows],
+                       [self.lim[s] - self.r[n] for n, s in rows])
+            if q3 is not None:
+                return q3, [0.0, 0.0, 0.0]
         if len(pts) >= 3:
             # fully supported: the pose follows exactly from the stop heights (eq. 10)
             g = [None] * 4
             for n, s in active:
-                g[n] = self.lim[s]
+                g[n] = self.lim[s] - self.r[n]
             if g[3] is None:
                 g[3] = g[1] + g[2] - g[0]
             elif g[0] is None:
@@ -186,10 +200,10 @@ class Stops:
 
     def max_penetration(self, q: list[float], active: Active) -> float:
         z, al, be = q
-        land, low = self.lim[1], self.lim[-1]
+        land, low, r = self.lim[1], self.lim[-1], self.r
         worst = -math.inf
         for n, (_, y, x) in enumerate(self.points):
-            g = z + y * al + x * be
+            g = z + y * al + x * be + r[n]
             if (n, 1) not in active and g - land > worst:
                 worst = g - land
             if (n, -1) not in active and low - g > worst:

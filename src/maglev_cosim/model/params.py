@@ -44,5 +44,11 @@ PLANT_STEP = CURRENT_LOOP["Ts"]
 # Largest internal RK4 step of the plant [s]; the bound is argued in plant.py.
 PLANT_H_MAX = 1e-4
 
+# Saturation flux density of electrical steel [T] (the paper's lift stays near 0.6 T).
+B_SAT = 1.5
+# The driver's protection resistance an opened coil's current decays through [Ohm]:
+# L / R_open is 0.9 ms at 11 mm, 1.8 ms at 5 mm.
+R_OPEN = 100.0
+
 # The paper's test: the lift runs this long [s].
 LIFT_STOP_TIME = 1.5

@@ -42,6 +42,7 @@ from . import magnet
 from .contact import TOL_POS, Stops, solve
 from .declaration import INPUT, OUTPUT, BlockInterface, check_parameters, names
 from .plant_interface import PLANT
+from .sensors import SensorBank
 
 _INF = math.inf
 MAX_SUBSTEPS = 50_000  # per doStep: a larger step is refused, not run for hours
@@ -69,56 +70,137 @@ class Plant:
         self._iv = itf.slots(INPUT, names("v"))
         self._ir = itf.slots(INPUT, names("rail"))
         self._iload = itf.slots(INPUT, ("F_ext", "T_alpha", "T_beta"))
+        self._ipay = itf.slots(INPUT, ("m_load", "x_load", "y_load"))
+        self._ifault = itf.slots(INPUT, names("coil_fault"))
         self._n_out = len(itf.outputs)
         self._out_slots = itf.slots(OUTPUT, names("gap") + names("i") + ("z", "alpha", "beta")
-                                    + names("F") + names("contact"))
+                                    + names("F") + names("gap_meas") + names("i_meas")
+                                    + ("gap_mean",) + names("contact"))
         a, b = p["a"], p["b"]
         xs, ys = (-a, -a, a, a), (b, -b, b, -b)
         k = magnet.force_constant(p)
         self._k = [k * (1.0 + p[f"dk[{n}]"]) for n in range(1, 5)]
-        # magnet (gap sensor) positions, with placement errors
+        # magnet (gap sensor, stop point) positions, with placement errors
         self._xm = [xs[n] + p[f"dx[{n + 1}]"] for n in range(4)]
         self._ym = [ys[n] + p[f"dy[{n + 1}]"] for n in range(4)]
+        self._l_leak, self._r = p["L_leak"], p["R"]
+        # saturation: the magnetising current at which the gap flux density reaches B_sat
+        # is i_sat = 2 gap B_sat / (mu0 N), i.e. c_sat * gap
+        self._c_sat = 2.0 * p["B_sat"] / (magnet.MU0 * p["N"])
+        self._open = (False,) * 4
         m, xc, yc = p["M"], p["x_cg"], p["y_cg"]
-        mass = [[m, m * yc, m * xc], [m * yc, p["J_alpha"], 0.0], [m * xc, 0.0, p["J_beta"]]]
+        self._mass0 = [[m, m * yc, m * xc], [m * yc, p["J_alpha"], 0.0],
+                       [m * xc, 0.0, p["J_beta"]]]
+        self._payload: tuple[float, float, float] | None = None
+        self._configure_mass((0.0, 0.0, 0.0))
+        ts = p["sensor_Ts"]
+        self.gap_sensors = SensorBank("gap", 4, p["gap_sensor_noise"], p["gap_sensor_T"], ts,
+                                      int(p["sensor_seed"]))
+        self.i_sensors = SensorBank("i", 4, p["i_sensor_noise"], p["i_sensor_T"], ts,
+                                    int(p["sensor_seed"]))
+        self.reset()
+
+    def _configure_mass(self, payload: tuple[float, float, float]) -> None:
+        """Mass matrix, gravity and stops for the vehicle with a point payload (m, x, y):
+        its mass at (x, y) adds m [[1, y, x], [y, y^2, x y], [x, x y, x^2]] (the parallel
+        axis terms and the product of inertia)."""
+        if payload == self._payload:
+            return
+        p = self.p
+        ml, xl, yl = payload
+        if not ml >= 0.0:
+            raise ModelError(f"Plant: input m_load = {ml!r} kg must be >= 0")
+        m0 = self._mass0
+        mass = [[m0[0][0] + ml, m0[0][1] + ml * yl, m0[0][2] + ml * xl],
+                [m0[1][0] + ml * yl, m0[1][1] + ml * yl * yl, m0[1][2] + ml * xl * yl],
+                [m0[2][0] + ml * xl, m0[2][1] + ml * xl * yl, m0[2][2] + ml * xl * xl]]
         minv = [solve(mass, [1.0 if r == c else 0.0 for r in range(3)]) for c in range(3)]
         if any(col is None for col in minv):
-            raise ParameterError("Plant", "x_cg", xc,
-                                 "makes the mass matrix singular (check y_cg too)")
+            if self._payload is None:
+                raise ParameterError("Plant", "x_cg", p["x_cg"],
+                                     "makes the mass matrix singular (check y_cg too)")
+            raise ModelError(f"Plant: payload m_load = {ml!r} kg at ({xl!r}, {yl!r}) m makes "
+                             "the mass matrix singular")
         self._minv = [[minv[c][r] for c in range(3)] for r in range(3)]  # type: ignore[index]
-        self._qg = (m * p["g"], m * p["g"] * yc, m * p["g"] * xc)
-        # stop points at the nominal magnet positions
-        self.stops = Stops([(1.0, ys[n], xs[n]) for n in range(4)], p["gap_land"],
-                           p["gap_min"], self._mv, a, b)
-        self._l_leak, self._r = p["L_leak"], p["R"]
-        self.reset()
+        mg, g = p["M"] * p["g"], p["g"]
+        self._qg = (mg + ml * g, mg * p["y_cg"] + ml * g * yl, mg * p["x_cg"] + ml * g * xl)
+        rail = self.stops.r if self._payload is not None else None
+        self.stops = Stops([(1.0, self._ym[n], self._xm[n]) for n in range(4)], p["gap_land"],
+                           p["gap_min"], self._mv, p["a"], p["b"], rail)
+        self._mass, self._payload = mass, payload
 
     # ------------------------------------------------------------------ state
     def reset(self) -> None:
-        """Back to the initial state given by z0, alpha0, beta0 (coils without current)."""
+        """Back to the initial state given by z0, alpha0, beta0 (coils without current),
+        the payload, rail and faults as the inputs are now."""
         p = self.p
+        self._configure_mass((0.0, 0.0, 0.0))
+        self.stops.r = [0.0] * 4
         self.q = [p["z0"], p["alpha0"], p["beta0"]]
         for n in range(4):
             gap = self.stops.gap(self.q, n)
             if not p["gap_min"] - TOL_POS <= gap <= p["gap_land"] + TOL_POS:
                 raise ParameterError(
                     "Plant", "z0", p["z0"],
-                    f"with alpha0 = {p['alpha0']!r}, beta0 = {p['beta0']!r} puts stop point "
+                    f"with alpha0 = {p['alpha0']!r}, beta0 = {p['beta0']!r} puts magnet "
                     f"{n + 1} at gap {gap!r} m, outside [gap_min, gap_land]")
         self.qd = [0.0, 0.0, 0.0]
         self.lam = [0.0] * 4
         self.time = 0.0
         self.active: tuple[tuple[int, int], ...] = ()
+        self._apply_inputs()
         self._project()
         self._update_contacts()
+        self.start(0.0)
+
+    def start(self, t0: float) -> None:
+        """Begin at time t0 (the sensors' sample grid starts there)."""
+        self.time = t0
+        self.gap_sensors.reset(t0)
+        self.i_sensors.reset(t0)
+        self._sample_sensors(t0)
+
+    def _apply_inputs(self) -> None:
+        """Take up the inputs that change the body or the stops: the payload (momentum
+        conserved: a load put down comes at rest, one lifted off leaves with the body's
+        velocity), the rail under the stops (a stop the body now is beyond pushes it
+        back, inelastically) and the coil faults."""
+        u = self.u
+        self._open = tuple(u[k] >= 0.5 for k in self._ifault)
+        payload = (u[self._ipay[0]], u[self._ipay[1]], u[self._ipay[2]])
+        if payload != self._payload:
+            mom = [sum(self._mass0[r][c] * self.qd[c] for c in range(3)) for r in range(3)]
+            self._configure_mass(payload)
+            self.qd = self._mv(mom)
+            self._after_jump()
+        rail = [u[k] for k in self._ir]
+        if rail != self.stops.r:
+            self.stops.r = rail
+            self._after_jump()
+
+    def _after_jump(self) -> None:
+        """Contacts again after an instant change of the body or of the stops."""
+        beyond = self.stops.penetrated(self.q)
+        if beyond:
+            self.active = tuple(sorted(set(self.active) | set(beyond)))
+            self._project()
+            self.qd = self.stops.impact(self.q, self.qd)
+        self._update_contacts()
+        self._project()
 
     def get_state(self) -> tuple:
-        return (tuple(self.q), tuple(self.qd), tuple(self.lam), self.time, self.active)
+        return (tuple(self.q), tuple(self.qd), tuple(self.lam), self.time, self.active,
+                self._payload, tuple(self.stops.r), self.gap_sensors.get_state(),
+                self.i_sensors.get_state())
 
     def set_state(self, state: tuple) -> None:
-        q, qd, lam, self.time, active = state
+        q, qd, lam, self.time, active, payload, rail, gs, cs = state
+        self._configure_mass(tuple(payload))
+        self.stops.r = list(rail)
         self.q, self.qd, self.lam = list(q), list(qd), list(lam)
         self.active = tuple(tuple(x) for x in active)
+        self.gap_sensors.set_state(gs)
+        self.i_sensors.set_state(cs)
 
     # ----------------------------------------------------------------- helpers
     def _mv(self, v: tuple[float, float, float] | list[float]) -> list[float]:
@@ -137,7 +219,7 @@ class Plant:
         """Generalised accelerations without contact forces and the flux derivatives, on
         scalars (the hot path)."""
         u, k, xm, ym = self.u, self._k, self._xm, self._ym
-        l_leak, r = self._l_leak, self._r
+        l_leak, r, c_sat, opened = self._l_leak, self._r, self._c_sat, self._open
         iv, ir, (i_f, i_ta, i_tb) = self._iv, self._ir, self._iload
         qz, qa, qb = self._qg[0] + u[i_f], self._qg[1] + u[i_ta], self._qg[2] + u[i_tb]
         out = []
@@ -147,14 +229,20 @@ class Plant:
                 raise _GapError(f"Plant: gap[{n + 1}] = {gap!r} m is not positive "
                                 f"(rail[{n + 1}] = {u[ir[n]]!r} m)")
             kn = k[n]
-            i = lam / (l_leak + 2.0 * kn / gap)
-            f = kn * i * i / (gap * gap)
+            big_l = l_leak + 2.0 * kn / gap
+            i = lam / big_l
+            i_sat = c_sat * gap
+            if i > i_sat:  # saturated: the gap flux stays at B_sat, the rest is leakage
+                i = i_sat + (lam - big_l * i_sat) / l_leak
+                f = kn * i_sat * i_sat / (gap * gap)
+            else:
+                f = kn * i * i / (gap * gap)
             if not f < _INF:
                 raise ModelError(f"Plant: force of magnet {n + 1} = {f!r} N (current {i!r} A)")
             qz -= f
             qa -= ym[n] * f
             qb -= xm[n] * f
-            d = u[iv[n]] - r * i
+            d = -(r + self.p["R_open"]) * i if opened[n] else u[iv[n]] - r * i
             out.append(0.0 if (lam <= 0.0 and d < 0.0) else d)
         m = self._minv
         return (m[0][0] * qz + m[0][1] * qa + m[0][2] * qb,
@@ -291,22 +379,37 @@ class Plant:
     # -------------------------------------------------------------------- API
     def step(self, t: float, dt: float) -> None:
         """Advance from t by `dt` seconds with the inputs in `u` held (the plant is
-        time-invariant: t is taken for the blocks' common interface)."""
+        time-invariant; t places the sensors' samples)."""
         if not dt > 0.0 or not math.isfinite(dt):
             raise ModelError(f"Plant: step size {dt!r} s must be positive and finite")
         if not math.isfinite(sum(self.u)):  # one C loop; the names only on a failure
             for name, value in zip(self._inputs, self.u, strict=True):
                 if not math.isfinite(value):
                     raise ModelError(f"Plant: input {name} = {value!r} is not finite")
-        n = max(1, math.ceil(dt / self.p["h_max"] - 1e-9))
+        h_max = self.p["h_max"]
+        n = max(1, math.ceil(dt / h_max - 1e-9))
         if n > MAX_SUBSTEPS:
             raise ModelError(f"Plant: step size {dt!r} s needs {n} internal steps of at most "
-                             f"h_max = {self.p['h_max']!r} s (more than {MAX_SUBSTEPS})")
-        h = dt / n
-        before = (self.q[:], self.qd[:], self.lam[:], self.time, self.active)
+                             f"h_max = {h_max!r} s (more than {MAX_SUBSTEPS})")
+        before = self.get_state()
         try:
-            for _ in range(n):
-                self._substep(h)
+            self._apply_inputs()
+            if self.gap_sensors.ideal and self.i_sensors.ideal:
+                h = dt / n
+                for _ in range(n):
+                    self._substep(h)
+            else:  # the sensors sample inside the step: integrate up to each sample
+                now, end = t, t + dt
+                while True:
+                    ts = min(self.gap_sensors.next_time(), self.i_sensors.next_time())
+                    if ts > end + 1e-9 * dt:
+                        break
+                    if ts > now:
+                        self._integrate(ts - now, h_max)
+                        now = ts
+                    self._sample_sensors(ts)
+                if end > now:
+                    self._integrate(end - now, h_max)
             if not all(map(math.isfinite, self.q + self.qd + self.lam)):
                 raise ModelError(f"Plant: the state became non-finite in the step from "
                                  f"t = {t!r} s (q = {self.q}, flux = {self.lam}); inputs "
@@ -319,46 +422,82 @@ class Plant:
                              f"{dict(zip(self._inputs, self.u, strict=True))}") from None
         self.time += dt
 
+    def _integrate(self, span: float, h_max: float) -> None:
+        n = max(1, math.ceil(span / h_max - 1e-9))
+        h = span / n
+        for _ in range(n):
+            self._substep(h)
+
+    def _sample_sensors(self, t: float) -> None:
+        """Take every sensor sample due at or before t."""
+        for bank, values in ((self.gap_sensors, self.gaps),
+                             (self.i_sensors, self.currents)):
+            if not bank.ideal and bank.next_time() <= t + 1e-9 * bank.ts:
+                bank.sample(values())
+
+    def _coil(self, n: int, lam: float, gap: float) -> tuple[float, float]:
+        """(current, force) of magnet n with flux linkage `lam` at `gap` (the same
+        arithmetic as the hot path)."""
+        kn = self._k[n]
+        big_l = self._l_leak + 2.0 * kn / gap
+        i = lam / big_l
+        i_sat = self._c_sat * gap
+        if i > i_sat:
+            return i_sat + (lam - big_l * i_sat) / self._l_leak, kn * i_sat * i_sat / (gap * gap)
+        return i, kn * i * i / (gap * gap)
+
     def forces(self, q: list[float] | None = None,
                currents: list[float] | None = None) -> list[float]:
-        """Magnet forces at pose q with coil currents (default: the present state)."""
-        q = self.q if q is None else q
+        """Magnet forces at pose q (default: the present state) with coil currents
+        (default: the present ones)."""
         gaps = self.gaps(q)
-        cur = self.currents() if currents is None else currents
-        return [self._k[n] * cur[n] * cur[n] / (gaps[n] * gaps[n]) for n in range(4)]
+        if currents is None:
+            return [self._coil(n, self.lam[n], gaps[n])[1] for n in range(4)]
+        lam = self._flux(currents, gaps)
+        return [self._coil(n, lam[n], gaps[n])[1] for n in range(4)]
 
     def gaps(self, q: list[float] | None = None) -> list[float]:
+        """The true gaps at pose q (default: the present one), the rail included."""
         q = self.q if q is None else q
         u, ir = self.u, self._ir
         return [q[0] + self._ym[n] * q[1] + self._xm[n] * q[2] + u[ir[n]] for n in range(4)]
 
     def currents(self) -> list[float]:
         gaps = self.gaps()
-        l_leak = self.p["L_leak"]
-        return [self.lam[n] / (l_leak + 2.0 * self._k[n] / gaps[n]) for n in range(4)]
+        return [self._coil(n, self.lam[n], gaps[n])[0] for n in range(4)]
+
+    def _flux(self, currents: list[float], gaps: list[float]) -> list[float]:
+        """Flux linkages that carry `currents` at `gaps` (inverse of `_coil`)."""
+        out = []
+        for n in range(4):
+            big_l = self._l_leak + 2.0 * self._k[n] / gaps[n]
+            i_sat = self._c_sat * gaps[n]
+            i = currents[n]
+            out.append(i * big_l if i <= i_sat else big_l * i_sat + (i - i_sat) * self._l_leak)
+        return out
 
     def set_currents(self, currents: list[float]) -> None:
         """Set the coil flux linkages so that the coils carry `currents` at the present gaps."""
-        gaps = self.gaps()
-        self.lam = [currents[n] * (self.p["L_leak"] + 2.0 * self._k[n] / gaps[n])
-                    for n in range(4)]
+        self.lam = self._flux(currents, self.gaps())
 
     def accelerations(self, q: list[float], currents: list[float]) -> list[float]:
         """Free (no contact) generalised accelerations at pose q with given coil currents."""
-        gaps = self.gaps(q)
-        lam = [currents[n] * (self.p["L_leak"] + 2.0 * self._k[n] / gaps[n]) for n in range(4)]
+        lam = self._flux(currents, self.gaps(q))
         return list(self._accel_free(q[0], q[1], q[2], *lam)[:3])
 
     def contacts(self) -> list[int]:
-        """Per stop point: 1 on the skid, -1 on the catcher, 0 free."""
+        """Per magnet: 1 on the skid, -1 on the catcher, 0 free."""
         return self.stops.contacts(self.q)
 
     def outputs(self) -> list[float]:
         """All declared outputs in declared order (`steps` is the FMU wrapper's: 0 here)."""
         gaps = self.gaps()
-        cur = self.currents()
-        forces = [self._k[n] * cur[n] * cur[n] / (gaps[n] * gaps[n]) for n in range(4)]
-        values = gaps + cur + list(self.q) + forces + self.contacts()
+        coils = [self._coil(n, self.lam[n], gaps[n]) for n in range(4)]
+        cur = [c[0] for c in coils]
+        forces = [c[1] for c in coils]
+        values = (gaps + cur + list(self.q) + forces + self.gap_sensors.read(gaps)
+                  + self.i_sensors.read(cur)
+                  + [(gaps[0] + gaps[1] + gaps[2] + gaps[3]) / 4.0] + self.contacts())
         y = [0.0] * self._n_out
         for k, v in zip(self._out_slots, values, strict=True):
             y[k] = v

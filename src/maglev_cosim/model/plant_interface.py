@@ -30,8 +30,9 @@ PLANT = BlockInterface(
             _param("A", "m2", "Pole face area per magnet", start=_P["A"], min=0.0,
                    min_exclusive=True),
             _param("R", "Ohm", "Coil resistance", start=_P["R"], min=0.0, min_exclusive=True),
-            _param("L_leak", "H", "Leakage inductance per coil (makes no force)",
-                   start=_P["L_leak"], min=0.0),
+            _param("L_leak", "H", "Leakage inductance per coil (makes no force; what is "
+                   "left of the inductance when the iron saturates)",
+                   start=_P["L_leak"], min=0.0, min_exclusive=True),
             _param("gap_land", "m", "Gap when resting on the landing skids",
                    start=_P["gap_land"], min=0.0, min_exclusive=True),
             _param("gap_min", "m", "Gap at the catcher (must be below gap_land)",
@@ -51,6 +52,26 @@ PLANT = BlockInterface(
             _param("beta0", "rad", "Initial pitch angle", start=0.0),
             _param("h_max", "s", "Largest internal integration step (RK4)",
                    start=params.PLANT_H_MAX, min=0.0, min_exclusive=True, max=1e-3),
+            _param("B_sat", "T", "Saturation flux density of the magnet iron: above it the gap "
+                   "flux no longer grows with the current", start=params.B_SAT, min=0.0,
+                   min_exclusive=True),
+            _param("R_open", "Ohm", "Resistance of the driver's protection circuit through "
+                   "which an opened coil's current decays", start=params.R_OPEN, min=0.0,
+                   min_exclusive=True, max=1e4),
+            _param("gap_sensor_noise", "m", "Rms noise of the gap sensors (0: none)",
+                   start=0.0, min=0.0),
+            _param("gap_sensor_T", "s", "Time constant of the gap sensors' first-order lag "
+                   "(0: none)", start=0.0, min=0.0),
+            _param("i_sensor_noise", "A", "Rms noise of the current sensors (0: none)",
+                   start=0.0, min=0.0),
+            _param("i_sensor_T", "s", "Time constant of the current sensors' first-order lag "
+                   "(0: none)", start=0.0, min=0.0),
+            _param("sensor_Ts", "s", "Sample period of the sensors when they have noise or a "
+                   "lag (an ideal sensor reads the true value at every instant)",
+                   start=params.PLANT_STEP, min=1e-7, max=1e-2),
+            _param("sensor_seed", "", "Seed of the sensor noise (the same seed, the same "
+                   "noise, also after a reset)", start=0, type="Integer", min=0,
+                   max=2**31 - 1),
         ]
         + vector("v", INPUT, "continuous", "V", "Voltage applied to coil {n}")
         + [
@@ -60,8 +81,18 @@ PLANT = BlockInterface(
             Variable("T_beta", INPUT, "continuous", "N.m", "External pitch torque about y"),
         ]
         + vector("rail", INPUT, "continuous", "m",
-                 "Track irregularity at magnet {n}, added to its gap")
-        + vector("gap", OUTPUT, "continuous", "m", "Air gap at magnet {n} (as its sensor reads)",
+                 "Track irregularity at magnet {n}, added to its gap (the skids and the "
+                 "catcher belong to the track: they act on the gap including it)")
+        + [
+            Variable("m_load", INPUT, "continuous", "kg",
+                     "Mass of a point payload on the carrier (0: none)", min=0.0),
+            Variable("x_load", INPUT, "continuous", "m", "Position of the payload along x"),
+            Variable("y_load", INPUT, "continuous", "m", "Position of the payload along y"),
+        ]
+        + vector("coil_fault", INPUT, "discrete", "",
+                 "Fault of coil {n}: 0 healthy, 1 open circuit (its current decays through "
+                 "R_open and it makes no force)", type="Integer", min=0, max=1)
+        + vector("gap", OUTPUT, "continuous", "m", "True air gap at magnet {n}",
                  depends=("rail[{n}]",), depends_kind=("constant",))
         + vector("i", OUTPUT, "continuous", "A", "Current in coil {n}", depends=("rail[{n}]",))
         + [
@@ -71,6 +102,17 @@ PLANT = BlockInterface(
         ]
         + vector("F", OUTPUT, "continuous", "N", "Attractive force of magnet {n}",
                  depends=("rail[{n}]",))
+        + vector("gap_meas", OUTPUT, "continuous", "m",
+                 "Air gap at magnet {n} as its sensor reads it (noise, lag)",
+                 depends=("rail[{n}]",))
+        + vector("i_meas", OUTPUT, "continuous", "A",
+                 "Current of coil {n} as its sensor reads it (noise, lag)",
+                 depends=("rail[{n}]",))
+        + [
+            Variable("gap_mean", OUTPUT, "continuous", "m", "Mean of the four true air gaps",
+                     depends=tuple(f"rail[{n}]" for n in range(1, 5)),
+                     depends_kind=("constant",) * 4),
+        ]
         + vector("contact", OUTPUT, "discrete", "",
                  "Stop contact at magnet {n}: 1 on the skid, -1 on the catcher, 0 free",
                  type="Integer")

@@ -1,19 +1,17 @@
-"""Scenarios on the built SSP, their metrics and the Figure 6 plot."""
+"""What a run of the vehicle records, and the summary of a lift (the paper's test)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
-
-from .system import STOP_TIME
 
 GAPS = [f"Plant.gap[{n}]" for n in range(1, 5)]
 CURRENTS = [f"Plant.i[{n}]" for n in range(1, 5)]
 VOLTAGES = [f"CurrentLoop.v[{n}]" for n in range(1, 5)]
 
-# what a lift run records (and writes to its CSV), in this order after `time`
+# what every run of the vehicle records (and writes to its CSV), in this order after
+# `time`; a scenario may add columns
 LIFT_RECORD = (
     ["Plant.z", "Plant.alpha", "Plant.beta", "Controller.z_ref",
      "Controller.i_z", "Controller.i_alpha", "Controller.i_beta"]
@@ -21,21 +19,6 @@ LIFT_RECORD = (
     + [f"Controller.i_ref[{n}]" for n in range(1, 5)]
     + [f"Plant.contact[{n}]" for n in range(1, 5)]
 )
-
-
-@dataclass(frozen=True)
-class Scenario:
-    name: str
-    description: str
-    stop_time: float
-    overrides: dict[str, float]
-
-
-SCENARIOS = {
-    "lift": Scenario(
-        "lift", "The paper's test (Figure 6): rest on the skids at 11 mm with the coils off, "
-        "command 5 mm at t = 0 through the prefilter, 1.5 s", STOP_TIME, {}),
-}
 
 
 @dataclass(frozen=True)
@@ -68,8 +51,10 @@ class LiftMetrics:
 
 
 def lift_metrics(data: np.ndarray, target: float) -> LiftMetrics:
-    """Metrics of a lift from the recorded columns (LIFT_RECORD names)."""
-    t, z = data["time"], data["Plant.z"]
+    """Metrics of a lift from the recorded columns (LIFT_RECORD names): on the mean of the
+    four gaps (a rail offset moves the body, not the gaps)."""
+    t = data["time"]
+    z = (data[GAPS[0]] + data[GAPS[1]] + data[GAPS[2]] + data[GAPS[3]]) / 4.0
     band = 0.02 * abs(z[0] - target)
     outside = np.nonzero(np.abs(z - target) > band)[0]
     if outside.size == 0:
@@ -89,57 +74,3 @@ def lift_metrics(data: np.ndarray, target: float) -> LiftMetrics:
         peak_voltage=float(max(np.abs(data[n]).max() for n in volts)) if volts else float("nan"),
         min_gap=float(min(data[n].min() for n in GAPS)),
     )
-
-
-def plot_figure6(data: np.ndarray, path: str | Path, title: str = "") -> Path:
-    """The four panels of the paper's Figure 6."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    t = data["time"]
-    fig, ax = plt.subplots(2, 2, figsize=(11, 7.5), sharex=True)
-    a = ax[0, 0]
-    a.plot(t, data["Plant.z"] * 1e3, label="z")
-    if "Controller.z_ref" in data.dtype.names:
-        a.plot(t, data["Controller.z_ref"] * 1e3, "--", label="z_ref (prefiltered)")
-    a.set_ylabel("z [mm]")
-    a.invert_yaxis()
-    a2 = a.twinx()
-    a2.plot(t, data["Plant.alpha"] * 1e3, color="tab:red", label="alpha")
-    a2.plot(t, data["Plant.beta"] * 1e3, color="tab:green", label="beta")
-    a2.set_ylabel("alpha, beta [mrad]")
-    a.set_title("(a) displacement, q coordinates")
-    lines = a.get_legend_handles_labels()
-    lines2 = a2.get_legend_handles_labels()
-    a.legend(lines[0] + lines2[0], lines[1] + lines2[1], loc="center right")
-    b = ax[0, 1]
-    for m in ("i_z", "i_alpha", "i_beta"):
-        b.plot(t, data[f"Controller.{m}"], label=m)
-    b.set_ylabel("mode control current [A]")
-    b.set_title("(b) current, q coordinates")
-    b.legend()
-    c = ax[1, 0]
-    for n, name in enumerate(GAPS, 1):
-        c.plot(t, data[name] * 1e3, label=f"gap {n}")
-    c.set_ylabel("gap [mm]")
-    c.invert_yaxis()
-    c.set_title("(c) displacement, q_B coordinates")
-    c.legend()
-    d = ax[1, 1]
-    for n, name in enumerate(CURRENTS, 1):
-        d.plot(t, data[name], label=f"i {n}")
-    d.set_ylabel("coil current [A]")
-    d.set_title("(d) current, q_B coordinates")
-    d.legend()
-    for x in ax[1]:
-        x.set_xlabel("time [s]")
-    for x in ax.flat:
-        x.grid(True, alpha=0.3)
-    fig.suptitle(title or "Lift from 11 mm to 5 mm (paper Figure 6)")
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
