@@ -12,5 +12,8 @@ libcosimpy and ecospy), ``maglev_cosim.errors`` and its own modules.  Never
 - ``ports``: the stepping loop's prepared FMI calls and buffers;
 - ``master``: `Simulation`, one stepping function per transfer rule;
 - ``result``: recorded data and CSV;
-- ``engines``, ``third_party``: the same run in libcosim or ecos.
+- ``signals``: input signals and time events a run applies;
+- ``engines``, ``third_party``: the same run in libcosim or ecos, and the package
+  ``maglev-cosim export`` writes;
+- ``libcosim_scenario``: events as libcosim's scenario file, and loading one.
 """

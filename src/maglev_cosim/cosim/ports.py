@@ -141,6 +141,13 @@ class Drive:
         self.sig_names = [v for v, _ in signals]
         self.sig_vr = (c_uint * len(signals))(*[fmu.var(v).valueReference for v, _ in signals])
         self.sig_val = (c_double * len(signals))()
+        # a driven variable that is recorded shows the value just set, without a get
+        self.sig_rec = [port.buffer_of(v) for v in self.sig_names]
+
+    def _show(self, var: str, value: float) -> None:
+        where = self.port.buffer_of(var)
+        if where is not None:
+            where[0][where[1]] = value
 
     def apply(self, tick: int, t: float) -> None:
         p = self.port
@@ -156,10 +163,14 @@ class Drive:
                 st = p.set_int(p.c, vr, 1, (c_int * 1)(int(value)))
             if st > _FMI_WARNING:
                 p.on_error(p.name, f"setting {var} = {value!r} (event at t = {t!r})", st)
+            self._show(var, value if typ == "Real" else int(value))
         if self.sig:
             val = self.sig_val
             for k, s in enumerate(self.sig):
                 val[k] = s.value(t)
+                rec = self.sig_rec[k]
+                if rec is not None:
+                    rec[0][rec[1]] = val[k]
             p.calls += 1
             st = p.set_real(p.c, self.sig_vr, len(self.sig), val)
             if st > _FMI_WARNING:

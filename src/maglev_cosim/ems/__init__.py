@@ -9,7 +9,10 @@ matplotlib.
 - ``build``: the three FMUs from ``fmus/<block>/``;
 - ``closed_loop``: the plain blocks in a loop without FMI (the reference);
 - ``reference``: the per-block reference results (``fmus/<block>/<Block>_ref.csv``);
-- ``analysis``: margins of the design, with scipy;
-- ``scenarios``: what a run records, its metrics and the Figure 6 plot;
+- ``analysis``: margins and disturbance responses of the design, with scipy;
+- ``scenario``: scenario files (``scenarios/*.toml``): loading, checking, running;
+- ``metrics``: what a run measured, from its recorded columns, and limit checks;
+- ``lift``: the columns every run records and the summary of a lift;
+- ``plots``: Figure 6 and plots of any column;
 - ``cli``: ``maglev-cosim``.
 """

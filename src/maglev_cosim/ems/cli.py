@@ -182,6 +182,37 @@ def run(args: argparse.Namespace) -> int:
     return code
 
 
+def export(args: argparse.Namespace) -> int:
+    """A scenario as a package libcosim runs on its own: DIR/NAME.ssp and DIR/NAME.json."""
+    from ..cosim.engines import export_package
+    from ..cosim.master import Simulation
+    from . import scenario as sc
+
+    scn = sc.find(args.scenario)
+    dest = Path(args.dir)
+    if dest.exists() and not dest.is_dir():
+        raise UserError(f"{dest}: exists and is not a folder")
+    overrides = {**scn.parameters, **_pairs(args.set, "--set")}
+    system = Path(args.ssp) if args.ssp else (scn.system or DEFAULT_SSP)
+    if not system.exists():
+        raise UserError(f"{system} not found; build it first: python build_fmus.py")
+    sim = Simulation(system, parameters=overrides)
+    for e in scn.events:
+        why = sim.check_drive(e.component, e.variable, "event", True)
+        if why:
+            raise UserError(f"{scn.where()}: {why}")
+    ssp_path, scenario = export_package(sim, dest, scn.name, scn.stop_time, overrides, {},
+                                        scn.events, scn.input_signals(sim), scn.description)
+    print(f"wrote {ssp_path}")
+    if scenario is not None:
+        print(f"wrote {scenario}")
+    ns = round(sim.base_step * 1e9)
+    print(f"run it in libcosim: CosimExecution.from_ssp_file('{ssp_path}', step_size={ns}), "
+          + (f"load {scenario.name} with a scenario manager, " if scenario else "")
+          + f"then step to {scn.stop_time:g} s")
+    return 0
+
+
 def list_scenarios(args: argparse.Namespace) -> int:
     from . import scenario as sc
 
@@ -219,10 +250,17 @@ def main(argv: list[str] | None = None) -> int:
                    help="transfer mode of the internal orchestrator")
     r.add_argument("--no-plot", action="store_true")
     r.add_argument("--quiet", action="store_true", help="no progress lines")
+    e = sub.add_parser("export", help="write a scenario as a standalone libcosim package")
+    e.add_argument("scenario", help="library name or path to a .toml file")
+    e.add_argument("dir", help="output folder: NAME.ssp and NAME.json")
+    e.add_argument("--ssp", default=None, help=f"system (default {DEFAULT_SSP})")
+    e.add_argument("--set", action="append", default=[], metavar="COMP.VAR=VALUE")
     args = ap.parse_args(argv)
     try:
         if args.command == "scenarios":
             return list_scenarios(args)
+        if args.command == "export":
+            return export(args)
         return run(args)
     except UserError as exc:
         print(f"maglev-cosim: {exc}", file=sys.stderr)
