@@ -213,3 +213,20 @@ def test_a_negative_payload_is_refused_and_changes_nothing():
     with pytest.raises(ModelError, match="m_load = -5.0"):
         pl.step(0.0, DT)
     assert pl.get_state() == before
+
+
+def test_resting_on_a_warped_track_sits_on_three_skids_and_follows_it():
+    """Four rail offsets that no plane fits: the body rests on three skids, the fourth
+    magnet is clear of its own, and a slowly changing rail never jams the contact."""
+    pl = Plant()
+    for k in range(400):
+        t = k * DT
+        for n in range(1, 5):
+            pl.u[slot(pl, f"rail[{n}]")] = 1e-9 * math.sin(2 * math.pi * (3 + n) * t) \
+                + (2e-5 if n == 4 else 0.0)
+        pl.step(t, DT)
+        gaps = pl.gaps()
+        assert max(gaps) <= P["gap_land"] + 1e-12
+    contacts = [out(pl, f"contact[{n}]") for n in range(1, 5)]
+    assert contacts.count(1) >= 3
+    assert sorted(gaps)[1:] == pytest.approx([P["gap_land"]] * 3, abs=1e-12)

@@ -271,6 +271,16 @@ def _touchdown_speed(w: _Window, o: Mapping[str, object]) -> float:
     return float(max(speeds))
 
 
+def _time_on_skids(w: _Window, o: Mapping[str, object]) -> float:
+    c = w.contacts()[:, w.i0:w.i1]
+    on = np.all(c == SKID, axis=0)
+    if not on[-1]:
+        return math.inf
+    off = np.nonzero(~on)[0]
+    k = 0 if off.size == 0 else int(off[-1]) + 1
+    return float(w.t[k] - w.start)
+
+
 def _current_peak(w: _Window, o: Mapping[str, object]) -> float:
     return float(np.max(np.abs(w.columns(CURRENTS))))
 
@@ -370,6 +380,10 @@ _REGISTRY = [
        "largest gap-opening speed of a magnet just before a skid-contact onset in the "
        "window, the backward difference of its two samples before the onset [m/s] "
        "(positive = falling toward the skids); 0 if no onset", _touchdown_speed),
+    _m("time_on_skids", "s",
+       "time from the window's start until all four magnets rest on their skids and stay "
+       "there to the window's end [s]; inf if they are not all on them at the end",
+       _time_on_skids),
     _m("current_peak", "A", "max |i[n]| over the window and the 4 coils [A]", _current_peak),
     _m("current_rms", "A",
        "rms of i[n] over the window (time-weighted, trapezoidal) and the 4 coils pooled [A]",

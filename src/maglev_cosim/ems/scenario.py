@@ -368,7 +368,8 @@ def record_list(scn: Scenario, sim: Simulation) -> list[str]:
     from .lift import LIFT_RECORD
 
     names = [f"{c}.{v}" for c, comp in sim.comps.items() for v in comp.fmu.variables]
-    out = [n for n in LIFT_RECORD + ["Plant.gap_mean"] if n in names]
+    extra = ["Plant.gap_mean", "Controller.mode"] + [f"Controller.fault[{n}]" for n in range(1, 5)]
+    out = [n for n in LIFT_RECORD + extra if n in names]
     for k, pattern in enumerate(scn.record):
         hits = [n for n in names if matches(pattern, n)]
         if not hits:

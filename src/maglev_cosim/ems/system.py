@@ -63,6 +63,7 @@ CONNECTIONS: tuple[tuple[str, str, str, str], ...] = tuple(
     + [("Plant", f"i_meas[{n}]", "CurrentLoop", f"i[{n}]") for n in range(1, 5)]
     + [("CurrentLoop", f"v[{n}]", "Plant", f"v[{n}]") for n in range(1, 5)]
     + [("Plant", f"gap_meas[{n}]", "Controller", f"gap[{n}]") for n in range(1, 5)]
+    + [("Plant", f"i_meas[{n}]", "Controller", f"i[{n}]") for n in range(1, 5)]
 )
 
 # Facts of the plant that another block keeps its own model of, by design: the

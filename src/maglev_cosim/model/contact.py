@@ -48,6 +48,13 @@ def solve(a: list[list[float]], b: list[float]) -> list[float] | None:
     return x
 
 
+def _supports(on: list[tuple[int, int]]) -> list[list[tuple[int, int]]]:
+    """The sets of stops a resting body can be placed on: all four (when consistent),
+    then every three."""
+    out = [on] if len(on) == 4 else []
+    return out + [list(c) for c in combinations(on, 3)]
+
+
 class Stops:
     """Stop points with rows `points[n] = (1, y_n, x_n)` of the gap map, limits
     {+1: gap_land, -1: gap_min}, and `minv_times(v)` = M^-1 v of the body.  `a`, `b`:
@@ -150,30 +157,14 @@ class Stops:
         velocities); `q` and `qd` are changed in place where not replaced."""
         if not active:
             return q, qd
-        pts = {n for n, _ in active}
-        if len(pts) >= 3 and not self.nominal:
-            # fully supported: the pose from three of the stop heights
-            rows = sorted({n: s for n, s in active}.items())[:3]
-            q3 = solve([list(self.points[n]) for n, _ in rows],
-                       [self.lim[s] - self.r[n] for n, s in rows])
-            if q3 is not None:
-                return q3, [0.0, 0.0, 0.0]
-        if len(pts) >= 3:
-            # fully supported: the pose follows exactly from the stop heights (eq. 10)
-            g = [None] * 4
-            for n, s in active:
-                g[n] = self.lim[s] - self.r[n]
-            if g[3] is None:
-                g[3] = g[1] + g[2] - g[0]
-            elif g[0] is None:
-                g[0] = g[1] + g[2] - g[3]
-            elif g[1] is None:
-                g[1] = g[0] + g[3] - g[2]
-            elif g[2] is None:
-                g[2] = g[0] + g[3] - g[1]
-            a, b = self.a, self.b
-            return ([(g[0] + g[1] + g[2] + g[3]) / 4.0, (g[0] - g[1] + g[2] - g[3]) / (4.0 * b),
-                     (-g[0] - g[1] + g[2] + g[3]) / (4.0 * a)], [0.0, 0.0, 0.0])
+        on = dict(active)  # point -> side
+        if len(on) >= 3:
+            # fully supported: the pose from the stop heights.  On a warped track four
+            # heights disagree: the body rests on the three that keep the fourth clear.
+            for rows in _supports(sorted(on.items())):
+                q3 = self._pose(rows)
+                if q3 is not None and all(self.phi(q3, n, s) <= TOL_POS for n, s in on.items()):
+                    return q3, [0.0, 0.0, 0.0]
         inv = self.compliance_inv(active)
         for vec, err in ((q, [self.phi(q, n, s) for n, s in active]),
                          (qd, [self.phid(qd, n, s) for n, s in active])):
@@ -183,6 +174,29 @@ class Stops:
                 for c in range(3):
                     vec[c] -= s * xi * mg[c]
         return q, qd
+
+    def _pose(self, rows: list[tuple[int, int]]) -> list[float] | None:
+        """The pose with the points of `rows` (three, or four consistent ones) exactly on
+        their stops."""
+        if not self.nominal:
+            return solve([list(self.points[n]) for n, _ in rows[:3]],
+                          [self.lim[s] - self.r[n] for n, s in rows[:3]])
+        # the symmetric geometry: eq. 10 in closed form, the missing height from the
+        # rigid body's redundancy g1 + g4 = g2 + g3
+        g: list[float | None] = [None] * 4
+        for n, s in rows:
+            g[n] = self.lim[s] - self.r[n]
+        if g[3] is None:
+            g[3] = g[1] + g[2] - g[0]
+        elif g[0] is None:
+            g[0] = g[1] + g[2] - g[3]
+        elif g[1] is None:
+            g[1] = g[0] + g[3] - g[2]
+        elif g[2] is None:
+            g[2] = g[0] + g[3] - g[1]
+        a, b = self.a, self.b
+        return [(g[0] + g[1] + g[2] + g[3]) / 4.0, (g[0] - g[1] + g[2] - g[3]) / (4.0 * b),
+                (-g[0] - g[1] + g[2] + g[3]) / (4.0 * a)]
 
     def impact(self, q: list[float], qd: list[float]) -> list[float]:
         """Velocities after a perfectly inelastic impact on the stops the body is at."""

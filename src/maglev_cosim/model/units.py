@@ -33,6 +33,8 @@ UNITS: dict[str, dict[str, int]] = {
     "A/rad": {"A": 1, "rad": -1},
     "A/(rad.s)": {"A": 1, "rad": -1, "s": -1},
     "A.s/rad": {"A": 1, "s": 1, "rad": -1},
+    "m/s": {"m": 1, "s": -1},
+    "N.m2/A2": {"kg": 1, "m": 3, "s": -2, "A": -2},
 }
 
 
