@@ -54,7 +54,8 @@ def test_allocation_is_orthogonal_and_inverts():
 
 
 def controller_at(q, **kw):
-    c = Controller(kw)
+    """The control law alone (no supervisor: these tests give it no coil currents)."""
+    c = Controller({"supervisor": 0, **kw})
     c.u[0:4] = modes_to_gaps(*q, P["a"], P["b"])
     c.u[4] = q[0]  # command = present gap: no heave error
     c.reset()

@@ -177,21 +177,32 @@ def test_replacement_with_mismatched_ports_names_every_port(system_ssp, fmu_dir,
     assert "no variable 'i_alpha'" in msg
 
 
-def test_replacement_with_wrong_unit_is_reported(system_ssp, fmu_dir, tmp_path):
+def _unit_variant(fmu_dir, tmp_path, name, unit, base):
     def edit(root):
         units = root.find("UnitDefinitions")
         if units is None:  # FMI order: right after the CoSimulation element
             units = ET.Element("UnitDefinitions")
             root.insert(list(root).index(root.find("CoSimulation")) + 1, units)
-        unit = ET.SubElement(units, "Unit", name="mA")
-        ET.SubElement(unit, "BaseUnit", A="1", factor="0.001")
+        u = ET.SubElement(units, "Unit", name=unit)
+        ET.SubElement(u, "BaseUnit", base)
         for sv in root.iter("ScalarVariable"):
             if sv.get("name") == "i_ref[2]":
-                sv[0].set("unit", "mA")
+                sv[0].set("unit", unit)
 
-    bad = _fmu_variant(fmu_dir / "Controller.fmu", tmp_path / "Bad.fmu", edit)
-    with pytest.raises(CosimError, match=r"i_ref\[2\] has unit 'mA', the connector 'A'"):
+    return _fmu_variant(fmu_dir / "Controller.fmu", tmp_path / name, edit)
+
+
+def test_replacement_with_a_unit_of_another_dimension_is_reported(system_ssp, fmu_dir,
+                                                                  tmp_path):
+    bad = _unit_variant(fmu_dir, tmp_path, "Bad.fmu", "V",
+                        {"kg": "1", "m": "2", "s": "-3", "A": "-1"})
+    with pytest.raises(CosimError, match=r"i_ref\[2\] has unit 'V'.*'A'"):
         Simulation(system_ssp, replace={"Controller": bad})
+
+
+def test_replacement_with_a_convertible_unit_is_accepted(system_ssp, fmu_dir, tmp_path):
+    ok = _unit_variant(fmu_dir, tmp_path, "MilliAmps.fmu", "mA", {"A": "1", "factor": "0.001"})
+    Simulation(system_ssp, replace={"Controller": ok})  # converted on the connection
 
 
 def test_missing_replacement_fmu(system_ssp, tmp_path):

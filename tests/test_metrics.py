@@ -55,7 +55,7 @@ def test_registry_holds_every_metric_with_its_unit():
         "catcher_contacts": "count", "skid_contacts": "count", "touchdown_speed": "m/s",
         "current_peak": "A", "current_rms": "A", "voltage_peak": "V",
         "time_at_voltage_limit": "s", "roll_peak": "rad", "pitch_peak": "rad",
-        "coil_losses": "J",
+        "coil_losses": "J", "time_on_skids": "s",
     }
     assert {k: v.unit for k, v in METRICS.items()} == units
     for name, metric in METRICS.items():
@@ -424,3 +424,17 @@ def test_check_limits():
         check_limits(values, {"peak": {"min": 2.0, "max": 1.0}})
     with pytest.raises(MetricError, match="'peak'.*max.*nan"):
         check_limits(values, {"peak": {"max": math.nan}})
+
+
+def test_time_on_skids_is_when_the_last_corner_arrives_and_stays():
+    t = np.linspace(0.0, 1.0, 11)
+    contacts = {1: [0, 0, 1, 1, 1, 1, 1, 1, 1, 1, 1], 2: [0, 0, 0, 1, 1, 1, 1, 1, 1, 1, 1],
+                3: [0, 0, 0, 0, 0, 1, 0, 1, 1, 1, 1], 4: [0, 0, 0, 0, 1, 1, 1, 1, 1, 1, 1]}
+    fields = [("time", "f8")] + [(f"Plant.contact[{n}]", "i8") for n in range(1, 5)]
+    data = np.zeros(11, dtype=fields)
+    data["time"] = t
+    for n, c in contacts.items():
+        data[f"Plant.contact[{n}]"] = c
+    assert METRICS["time_on_skids"].compute(data, start=0.1) == pytest.approx(0.6)
+    data["Plant.contact[2]"][-1] = 0  # one corner off the skids at the end
+    assert METRICS["time_on_skids"].compute(data) == math.inf

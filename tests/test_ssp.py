@@ -23,7 +23,7 @@ def test_system_reads_back(system_ssp):
     s = ssp.read(system_ssp)
     assert s.base_step == 5e-5 and s.stop_time == 1.5 and s.start_time == 0.0
     assert {n: c.step_size for n, c in s.components.items()} == system.STEP_SIZES
-    assert len(s.connections) == len(system.CONNECTIONS) == 16
+    assert len(s.connections) == len(system.CONNECTIONS) == 20
     for name, block in system.INTERFACES.items():
         comp = s.components[name]
         assert set(comp.parameters) == {v.name for v in block.parameters}

@@ -2,23 +2,25 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
+from ..errors import SspError
+from . import transforms
 from .fmu import Fmu
 from .ssp import Component
 
-
-def fmu_unit(var: object) -> str | None:
-    unit = getattr(var, "unit", None)
-    if unit is None and getattr(var, "declaredType", None) is not None:
-        unit = getattr(var.declaredType, "unit", None)
-    return unit
+fmu_unit = transforms.variable_unit
 
 
 def _a(word: str) -> str:
     return f"{'an' if word[:1] in 'aeiou' else 'a'} {word}"
 
 
-def check_ports(comp: Component, fmu: Fmu, step_size: float) -> list[str]:
-    """Every mismatch between a component's connectors and parameters and an FMU."""
+def check_ports(comp: Component, fmu: Fmu, step_size: float,
+                units: Mapping[str, transforms.UnitDef] | None = None) -> list[str]:
+    """Every mismatch between a component's connectors and parameters and an FMU.  A
+    connector's unit and its variable's may differ where they convert (same dimension,
+    both defined in `units`, the system's, or the FMU's)."""
     problems = []
     what = f"component {comp.name} ({fmu.path.name})"
     for c in comp.connectors.values():
@@ -32,9 +34,12 @@ def check_ports(comp: Component, fmu: Fmu, step_size: float) -> list[str]:
                             f"{_a(c.kind)}")
         if v.type != c.type:
             problems.append(f"{what}: {c.name} is {v.type}, the connector {c.type}")
-        unit = fmu_unit(v)
-        if c.unit and unit and c.unit != unit:
-            problems.append(f"{what}: {c.name} has unit {unit!r}, the connector {c.unit!r}")
+        if c.unit and fmu_unit(v) and c.unit != fmu_unit(v) and v.type == c.type:
+            try:  # converted on the connection
+                transforms.connector_conversion(comp, c.name, fmu, units or {},
+                                                c.kind in ("input", "parameter"))
+            except SspError as exc:
+                problems.append(str(exc))
     for name in comp.parameters:
         v = fmu.variables.get(name)
         if v is None:

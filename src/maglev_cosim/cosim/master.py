@@ -107,8 +107,11 @@ class Simulation:
             except FmuError as exc:
                 problems.append(f"component {name}: {exc}")
                 continue
-            problems += check_ports(c, fmu, ticks[name] * self.base_step)
-            self.comps[name] = _Comp(name, fmu, ticks[name], dict(c.parameters))
+            problems += check_ports(c, fmu, ticks[name] * self.base_step, system.units)
+            from .transforms import parameters_in_fmu_units  # values in the FMU's units
+
+            self.comps[name] = _Comp(name, fmu, ticks[name],
+                                     parameters_in_fmu_units(c, fmu, system.units))
         self.connected_inputs = {(con.end_element, con.end_connector): con
                                  for con in system.connections}
         for key, value in (parameters or {}).items():
@@ -263,12 +266,16 @@ class Simulation:
                 c.inst.enter_initialization_mode()
             except FmuError as exc:
                 raise CosimError(f"component {name}: initialization failed: {exc}") from None
-        # initial values along the connections (a few passes reach chains of them)
+        # initial values along the connections (a few passes reach chains of them), with
+        # each connection's unit conversions and transformation
+        from .transforms import apply, connection_maps
+
+        maps = connection_maps(self.system, {n: c.fmu for n, c in self.comps.items()})
         for _ in range(len(self.comps)):
             for con in self.system.connections:
                 src, dst = self.comps[con.start_element], self.comps[con.end_element]
                 try:
-                    value = src.inst.get([con.start_connector])[0]
+                    value = apply(maps[con], src.inst.get([con.start_connector])[0])
                 except FmuError as exc:
                     raise CosimError(f"component {src.name}: initial value of "
                                      f"{con.start_connector}: {exc}") from None
@@ -328,10 +335,14 @@ class Simulation:
                 raise CosimError(f"component {name}: only Real connections and Real or "
                                  "Integer recorded variables are supported")
             ports[name] = Port(name, c.inst, c.ticks, real_conn, real_in, rec_real, rec_int)
+        from .transforms import connection_maps
+
+        maps = connection_maps(self.system, {n: c.fmu for n, c in self.comps.items()})
         for con in self.system.connections:
             src, dst = ports[con.start_element], ports[con.end_element]
+            a, b = maps[con] or (None, 0.0)  # None: copied as it is
             dst.wires.append((dst.ri.index(con.end_connector), src.co_val,
-                              src.co.index(con.start_connector), src))
+                              src.co.index(con.start_connector), src, a, b))
         return ports
 
     def _loop(self, ports: dict[str, Port], record: list[str], plan: settings.RunTicks,

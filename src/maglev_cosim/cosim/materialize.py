@@ -11,8 +11,10 @@ import shutil
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from ..errors import SspError
+from ..errors import FmuError, SspError
+from .fmu import Fmu
 from .ssp import NS, OSP_ANNOTATION, SSD_NAME, System, num, osp_annotation, pretty, q, read
+from .transforms import connection_maps, parameters_in_fmu_units, variable_unit
 
 
 def materialize(source: System | str | Path, dest: Path,
@@ -23,13 +25,27 @@ def materialize(source: System | str | Path, dest: Path,
     """Write an SSP folder that is `source` with overrides applied, for engines that only
     read files: parameter values ("Component.variable") go into each component's .ssv,
     step sizes into its osp:StepSizeHint, replacements into its source, the base step
-    into the osp:FixedStepAlgorithm.  Returns the folder."""
+    into the osp:FixedStepAlgorithm.  Returns the folder.
+
+    What the engines do not read is written out: every parameter value in the unit its
+    FMU declares (no unit attribute), and each connection's unit conversions and
+    ssc:LinearTransformation as one ssc:LinearTransformation from the output's unit to
+    the input's (connectors keep no unit that differs from their variable's, and
+    suppressUnitConversion is set where the two connectors' units still differ), so an
+    engine without units (libcosim, ecos) and one with them compute the same."""
     system = source if isinstance(source, System) else read(source)
     dest = Path(dest)
     (dest / "resources").mkdir(parents=True, exist_ok=True)
     top = copy.deepcopy(system.document.getroot())
-    params: dict[str, dict[str, object]] = {n: dict(c.parameters)
-                                            for n, c in system.components.items()}
+    fmus: dict[str, Fmu] = {}
+    for name, comp in system.components.items():
+        try:
+            fmus[name] = Fmu(Path((replace or {}).get(name, comp.source)))
+        except FmuError as exc:
+            raise SspError(f"component {name}: {exc}") from None
+    params: dict[str, dict[str, object]] = {
+        n: parameters_in_fmu_units(c, fmus[n], system.units)
+        for n, c in system.components.items()}
     for key, value in (parameters or {}).items():
         comp, _, var = key.partition(".")
         if comp not in params:
@@ -39,6 +55,7 @@ def materialize(source: System | str | Path, dest: Path,
     sys_binds = top.find("ssd:System/ssd:ParameterBindings", NS)
     if sys_binds is not None:  # their values are in the components' sets below
         top.find("ssd:System", NS).remove(sys_binds)
+    _write_connections(system, top, fmus)
     for el in top.find("ssd:System/ssd:Elements", NS):
         name = el.get("name")
         comp = system.components[name]
@@ -92,3 +109,37 @@ def materialize(source: System | str | Path, dest: Path,
     (dest / SSD_NAME).write_bytes(pretty(top))
     read(dest)  # what was written must be a valid, runnable system
     return dest
+
+
+def _write_connections(system: System, top: ET.Element, fmus: dict[str, Fmu]) -> None:
+    """Each connection's unit conversions and transformation as one
+    ssc:LinearTransformation in FMU units (see `materialize`)."""
+    maps = connection_maps(system, fmus)
+    # connectors: no unit other than their variable's (a connector without a unit has
+    # its variable's), so the conversions are all in the transformation
+    unit_of: dict[tuple[str, str], str | None] = {}
+    for el in top.find("ssd:System/ssd:Elements", NS):
+        name = el.get("name")
+        for c in el.findall("ssd:Connectors/ssd:Connector", NS):
+            real = c.find("ssc:Real", NS)
+            if real is None:
+                continue
+            v = fmus[name].variables.get(c.get("name"))
+            vu = variable_unit(v) if v is not None else None
+            if real.get("unit") and vu and real.get("unit") != vu:
+                del real.attrib["unit"]
+            unit_of[(name, c.get("name"))] = real.get("unit") or vu
+    cons = top.find("ssd:System/ssd:Connections", NS)
+    for el, con in zip(cons.findall("ssd:Connection", NS) if cons is not None else [],
+                       system.connections, strict=True):
+        for lt in el.findall("ssc:LinearTransformation", NS):
+            el.remove(lt)
+        el.attrib.pop("suppressUnitConversion", None)
+        m = maps[con]
+        if m is not None:  # factor and offset both written: ecos takes a missing one as 0
+            el.insert(0, ET.Element(q("ssc:LinearTransformation"), factor=num(m[0]),
+                                    offset=num(m[1])))
+        su = unit_of.get((con.start_element, con.start_connector))
+        eu = unit_of.get((con.end_element, con.end_connector))
+        if su and eu and su != eu:  # converted above already, or not to be
+            el.set("suppressUnitConversion", "true")

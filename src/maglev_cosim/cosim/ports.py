@@ -42,8 +42,10 @@ class Port:
             (c_double * len(recorded_real))()
         self.rn, self.rn_vr, self.rn_val = recorded_int, refs(recorded_int), \
             (c_int * len(recorded_int))()
-        # (input slot, source buffer, source slot, source port)
-        self.wires: list[tuple[int, object, int, Port]] = []
+        # (input slot, source buffer, source slot, source port, a, b): the input gets
+        # a * source + b (unit conversions and transformation), or the source itself
+        # when a is None
+        self.wires: list[tuple[int, object, int, Port, float | None, float]] = []
         self.steps = 0
         self.calls = 0
         self.on_error: Callable[..., None] = lambda *a, **k: None
@@ -85,12 +87,12 @@ class Port:
             return
         val = self.ri_val
         if finishing_tick is None:
-            for k, arr, j, _ in self.wires:
-                val[k] = arr[j]
+            for k, arr, j, _, a, b in self.wires:
+                val[k] = arr[j] if a is None else a * arr[j] + b
         else:
-            for k, arr, j, src in self.wires:
+            for k, arr, j, src, a, b in self.wires:
                 if finishing_tick % src.ticks == 0:
-                    val[k] = arr[j]
+                    val[k] = arr[j] if a is None else a * arr[j] + b
         self.calls += 1
         st = self.set_real(self.c, self.ri_vr, len(self.ri), val)
         if st > _FMI_WARNING:

@@ -2,7 +2,12 @@
 
 The reader is namespace-aware, validates against the SSP 1.0 schema that FMPy
 ships, and accepts a folder, a ``.ssd`` or a ``.ssp`` archive.  It assumes nothing
-about the components: any FMI 2.0 co-simulation FMUs.  Written files follow what
+about the components: any FMI 2.0 co-simulation FMUs.  It keeps the units of parameter
+values and connectors and the connections' ssc:LinearTransformation (applied by
+`transforms`), and refuses, naming the element and the file, what is not implemented:
+nested systems, signal dictionaries, parameter mappings, parameter bindings of another
+type or inside the component, components that are not co-simulation FMUs, connections
+to the system's own connectors, mapping transformations.  Written files follow what
 the OSP tools (libcosim, ecos) accept: prefixes ``ssd:``, ``ssc:``, ``ssv:`` and
 ``osp:`` exactly, ``version="1.0"``, a ``kind`` and a type child on every
 connector, no ``./`` in resource paths, per-component step sizes as
@@ -20,6 +25,7 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from ..errors import SspError
+from . import transforms
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -80,6 +86,15 @@ class Connector:
     unit: str | None
 
 
+@dataclass(frozen=True)
+class ParameterUnit:
+    """The unit a parameter value is written in: its name, its definition where the
+    file that holds the value (or the SSD) defines it, and that file."""
+    unit: str
+    definition: transforms.UnitDef | None
+    file: str
+
+
 @dataclass
 class Component:
     name: str
@@ -87,6 +102,8 @@ class Component:
     connectors: dict[str, Connector]
     parameters: dict[str, float | int | bool | str] = field(default_factory=dict)
     parameter_types: dict[str, str] = field(default_factory=dict)  # ssv type of each
+    # the unit of each value written with one (values are as written, in that unit)
+    parameter_units: dict[str, ParameterUnit] = field(default_factory=dict)
     step_size: float | None = None  # from osp:StepSizeHint
 
 
@@ -96,6 +113,8 @@ class Connection:
     start_connector: str
     end_element: str
     end_connector: str
+    linear: tuple[float, float] | None = None  # ssc:LinearTransformation (factor, offset)
+    suppress_unit_conversion: bool = False
 
     def __str__(self) -> str:
         return (f"{self.start_element}.{self.start_connector} -> "
@@ -185,9 +204,14 @@ def _typed_value(el: ET.Element, ns: str) -> tuple[str, object] | None:
     return None
 
 
-def _parameter_set(ps: ET.Element, what: str, units_out: dict,
-                   types_out: dict | None = None) -> dict[str, object]:
+def _parameter_set(ps: ET.Element, what: str, units_out: dict, types_out: dict,
+                   units_of: dict, file: str, ssd_units: dict) -> dict[str, object]:
+    """The values of an ssv:ParameterSet; their types into `types_out`, the unit of each
+    value written with one into `units_of` (resolved in this set's ssv:Units, else the
+    SSD's), this set's unit definitions into `units_out` where not defined before."""
     out: dict[str, object] = {}
+    own: dict = {}
+    _read_units(ps.find("ssv:Units", NS), own)
     params = ps.find("ssv:Parameters", NS)
     for p in (params.findall("ssv:Parameter", NS) if params is not None else []):
         tv = _typed_value(p, "ssv")
@@ -195,9 +219,13 @@ def _parameter_set(ps: ET.Element, what: str, units_out: dict,
             raise SspError(f"{what}: parameter {p.get('name')!r} has no ssv type element "
                            "(ssv:Real, ssv:Integer, ...)")
         out[p.get("name")] = tv[1]
-        if types_out is not None:
-            types_out[p.get("name")] = tv[0]
-    _read_units(ps.find("ssv:Units", NS), units_out)
+        types_out[p.get("name")] = tv[0]
+        unit = p.find(f"ssv:{tv[0]}", NS).get("unit")
+        if unit:
+            units_of[p.get("name")] = ParameterUnit(
+                unit, own.get(unit, ssd_units.get(unit)), file)
+    for k, v in own.items():
+        units_out.setdefault(k, v)
     return out
 
 
@@ -211,27 +239,89 @@ def _resource(root: Path, source: str, what: str) -> Path:
     return path
 
 
-def _bindings(el: ET.Element, root: Path, what: str, units_map: dict,
-              validate: bool) -> dict[str, tuple[object, str]]:
-    """{name: (value, type)} of an element's parameter bindings, the binding's prefix
-    prepended to every name (SSP 1.0)."""
-    out: dict[str, tuple[object, str]] = {}
+PARAMETER_SET = "application/x-ssp-parameter-set"
+FMU_TYPE = "application/x-fmu-sharedlibrary"
+
+
+def _bindings(el: ET.Element, root: Path, what: str, units_map: dict, ssd_units: dict,
+              validate: bool, doc: str
+              ) -> dict[str, tuple[object, str, ParameterUnit | None]]:
+    """{name: (value, type, unit)} of an element's parameter bindings, the binding's
+    prefix prepended to every name (SSP 1.0).  Refuses what is not implemented: other
+    binding types, parameter mappings, sources inside the component."""
+    out: dict[str, tuple[object, str, ParameterUnit | None]] = {}
     binds = el.find("ssd:ParameterBindings", NS)
     for b in (binds.findall("ssd:ParameterBinding", NS) if binds is not None else []):
+        where = (f"{doc}: {what}, ssd:ParameterBinding"
+                 + (f" source={b.get('source')!r}" if b.get("source") else ""))
+        if b.get("type", PARAMETER_SET) != PARAMETER_SET:
+            raise SspError(f"{where}: type {b.get('type')!r} is not supported (only SSV "
+                           f"parameter sets, {PARAMETER_SET})")
+        pm = b.find("ssd:ParameterMapping", NS)
+        if pm is not None:
+            src = f" {pm.get('source')!r}" if pm.get("source") else " (inline)"
+            raise SspError(f"{where}: ssd:ParameterMapping{src} is not supported (parameter "
+                           "mappings, .ssm, are not implemented: write the values under the "
+                           "variables' own names)")
+        if b.get("sourceBase", "SSD") != "SSD":
+            raise SspError(f"{where}: sourceBase={b.get('sourceBase')!r} is not supported "
+                           "(only sources relative to the SSD)")
         prefix = b.get("prefix", "")
         types: dict[str, str] = {}
+        units_of: dict[str, ParameterUnit] = {}
         if b.get("source"):
             ssv = _resource(root, b.get("source"), what)
             ptree = _parse(ssv)
             if validate:
                 _validate(ptree, "SystemStructureParameterValues.xsd", ssv.name)
-            values = _parameter_set(ptree.getroot(), f"{what}, {ssv.name}", units_map, types)
+            values = _parameter_set(ptree.getroot(), f"{what}, {ssv.name}", units_map, types,
+                                    units_of, b.get("source"), ssd_units)
         else:
-            ps = b.find("ssd:ParameterValues/ssv:ParameterSet", NS)
-            values = {} if ps is None else _parameter_set(ps, what, units_map, types)
+            pv = b.find("ssd:ParameterValues", NS)
+            ps = None if pv is None else pv.find("ssv:ParameterSet", NS)
+            if pv is not None and ps is None and len(pv):
+                raise SspError(f"{where}: ssd:ParameterValues holds {_prefixed(pv[0].tag)}, "
+                               "not an ssv:ParameterSet (other contents are not supported)")
+            values = {} if ps is None else _parameter_set(ps, what, units_map, types,
+                                                          units_of, doc, ssd_units)
         for k, v in values.items():
-            out[prefix + k] = (v, types[k])
+            out[prefix + k] = (v, types[k], units_of.get(k))
     return out
+
+
+def _set_parameter(comp: Component, name: str, value: object, typ: str,
+                   unit: ParameterUnit | None) -> None:
+    comp.parameters[name] = value
+    comp.parameter_types[name] = typ
+    if unit is None:
+        comp.parameter_units.pop(name, None)
+    else:
+        comp.parameter_units[name] = unit
+
+
+_MAPPINGS = ("BooleanMappingTransformation", "IntegerMappingTransformation",
+             "EnumerationMappingTransformation")
+
+
+def _connection(c: ET.Element, doc: str) -> Connection:
+    ends = (c.get("startElement"), c.get("startConnector"), c.get("endElement"),
+            c.get("endConnector"))
+    label = (f"{ends[0] or '(system)'}.{ends[1]} -> {ends[2] or '(system)'}.{ends[3]}")
+    if not ends[0] or not ends[2]:
+        raise SspError(f"{doc}: ssd:Connection {label}: connections to the system's own "
+                       "connectors are not supported (connect components directly)")
+    for m in _MAPPINGS:
+        if c.find(f"ssc:{m}", NS) is not None:
+            raise SspError(f"{doc}: ssd:Connection {label}: ssc:{m} is not supported (the "
+                           "master connects Real variables only)")
+    linear = None
+    lt = c.find("ssc:LinearTransformation", NS)
+    if lt is not None:
+        what = f"{doc}: ssd:Connection {label}: ssc:LinearTransformation"
+        linear = (_float(lt, "factor", what) if lt.get("factor") is not None else 1.0,
+                  _float(lt, "offset", what) if lt.get("offset") is not None else 0.0)
+    suppress = c.get("suppressUnitConversion", "false") in ("true", "1")
+    return Connection(*ends, linear=linear, suppress_unit_conversion=suppress)
 
 
 def read(path: str | Path, validate: bool = True) -> System:
@@ -265,16 +355,26 @@ def read(path: str | Path, validate: bool = True) -> System:
     system_el = top.find("ssd:System", NS)
     if system_el is None:
         raise SspError(f"{ssd.name}: no ssd:System element")
+    doc = ssd.name
+    _refuse_unsupported(system_el, doc)
     units_map: dict = {}
     _read_units(top.find("ssd:Units", NS), units_map)
+    ssd_units = dict(units_map)
     components: dict[str, Component] = {}
     elements = system_el.find("ssd:Elements", NS)
     for el in (list(elements) if elements is not None else []):
         name = el.get("name")
         what = f"component {name}"
         if el.tag != q("ssd:Component"):
-            raise SspError(f"{what}: element {el.tag} is not supported (only ssd:Component; "
-                           "no nested systems)")
+            raise SspError(f"{doc}: element {_prefixed(el.tag)} {name!r} in ssd:Elements is not "
+                           "supported (only ssd:Component of an FMU; no nested systems or "
+                           "signal dictionaries)")
+        if el.get("type", FMU_TYPE) != FMU_TYPE:
+            raise SspError(f"{doc}: {what}: type {el.get('type')!r} is not supported (only "
+                           f"FMUs, {FMU_TYPE}; no referenced SSD or SSP)")
+        if el.get("implementation", "any") == "ModelExchange":
+            raise SspError(f"{doc}: {what}: implementation 'ModelExchange' is not supported "
+                           "(co-simulation FMUs only)")
         source = _resource(root, el.get("source", ""), what)
         connectors = {}
         cel = el.find("ssd:Connectors", NS)
@@ -289,9 +389,9 @@ def read(path: str | Path, validate: bool = True) -> System:
                 raise SspError(f"{what}: connector {c.get('name')!r} has no type element")
             connectors[c.get("name")] = Connector(c.get("name"), c.get("kind"), typ, unit)
         comp = Component(name, source, connectors)
-        for k, (v, t) in _bindings(el, root, what, units_map, validate).items():
-            comp.parameters[k] = v
-            comp.parameter_types[k] = t
+        for k, (v, t, u) in _bindings(el, root, what, units_map, ssd_units, validate,
+                                      doc).items():
+            _set_parameter(comp, k, v, t, u)
         for ann in el.findall("ssd:Annotations/ssc:Annotation", NS):
             hint = ann.find("osp:StepSizeHint", NS)
             if ann.get("type") == OSP_ANNOTATION and hint is not None:
@@ -302,16 +402,15 @@ def read(path: str | Path, validate: bool = True) -> System:
     connections = []
     cons = system_el.find("ssd:Connections", NS)
     for c in (cons.findall("ssd:Connection", NS) if cons is not None else []):
-        connections.append(Connection(c.get("startElement"), c.get("startConnector"),
-                                      c.get("endElement"), c.get("endConnector")))
+        connections.append(_connection(c, doc))
     # bindings on the system name their variables hierarchically: Component.variable
-    for k, (v, t) in _bindings(system_el, root, "system", units_map, validate).items():
+    for k, (v, t, u) in _bindings(system_el, root, "system", units_map, ssd_units, validate,
+                                  doc).items():
         comp_name, _, var = k.partition(".")
         if comp_name not in components or not var:
             raise SspError(f"system parameter binding {k!r}: no component {comp_name!r} "
                            "(names are Component.variable)")
-        components[comp_name].parameters[var] = v
-        components[comp_name].parameter_types[var] = t
+        _set_parameter(components[comp_name], var, v, t, u)
     system = System(system_el.get("name") or top.get("name"), root, components, connections,
                     units_map, document=tree, source=path, _tmp=tmp)
     exp = top.find("ssd:DefaultExperiment", NS)
@@ -326,6 +425,22 @@ def read(path: str | Path, validate: bool = True) -> System:
                 system.base_step = _float(fs, "baseStepSize", "osp:FixedStepAlgorithm")
     check(system)
     return system
+
+
+def _prefixed(tag: str) -> str:
+    """An ElementTree name as the prefixed SSP tag ("ssd:System")."""
+    for prefix, uri in NS.items():
+        if tag.startswith(f"{{{uri}}}"):
+            return f"{prefix}:{tag[len(uri) + 2:]}"
+    return tag
+
+
+def _refuse_unsupported(system_el: ET.Element, doc: str) -> None:
+    """SSP features of the system that are not implemented, refused by name."""
+    name = system_el.get("name")
+    if system_el.find("ssd:SignalDictionaries", NS) is not None:
+        raise SspError(f"{doc}: system {name!r}: ssd:SignalDictionaries are not supported "
+                       "(connect the components directly)")
 
 
 def check(system: System) -> None:
@@ -353,10 +468,20 @@ def check(system: System) -> None:
         if a is not None and b is not None:
             if a.type != b.type:
                 problems.append(f"connection {c}: type {a.type} to {b.type}")
-            elif a.unit != b.unit and a.unit and b.unit:
-                ua, ub = system.units.get(a.unit), system.units.get(b.unit)
-                if ua is None or ub is None or ua != ub:
-                    problems.append(f"connection {c}: unit {a.unit!r} to {b.unit!r}")
+            elif c.linear is not None and a.type != "Real":
+                problems.append(f"connection {c}: ssc:LinearTransformation on a {a.type} "
+                                "connection (it applies to Real ones)")
+            elif a.unit != b.unit and a.unit and b.unit and not c.suppress_unit_conversion:
+                # converted on the connection: both must be defined in the SSP, with the
+                # same dimension
+                try:
+                    transforms.conversion(a.unit, b.unit,
+                                          transforms.lookup(a.unit, system.units),
+                                          transforms.lookup(b.unit, system.units),
+                                          f"connection {c}: unit {a.unit!r} to {b.unit!r}",
+                                          defined_in="the SSP's ssc:Units")
+                except SspError as exc:
+                    problems.append(str(exc))
     if system.base_step is not None:
         if not system.base_step > 0:
             problems.append(f"base step size {system.base_step!r} s must be positive")

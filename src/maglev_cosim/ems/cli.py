@@ -6,6 +6,9 @@
   maglev-cosim run my_scenario.toml --set Plant.M=220 --step Controller=4e-4
   maglev-cosim run --all --out report/        # the library, with report.md
   maglev-cosim export force-step pkg/         # .ssp + libcosim scenario, standalone
+  maglev-cosim compare --controller paper 2dof # the library with both controllers
+  maglev-cosim design --out design/           # gains, margins, Bode/Nyquist, gains.ssv
+  maglev-cosim run lift --parameters Controller=design/gains.ssv
 
 Exit status: 0 the runs completed (with --check: and met every limit), 1 a run failed
 (or, with --check, missed a limit), 2 the input cannot be used (the message says why).
@@ -87,7 +90,19 @@ def _run_one(scn: object, args: argparse.Namespace, out: Path) -> tuple[int, obj
     from .lift import lift_metrics
     from .plots import plot_figure6
 
-    overrides = _pairs(args.set, "--set")
+    overrides = {}
+    for item in args.parameters:
+        comp, sep, path = item.partition("=")
+        if not sep or not comp or not path:
+            raise UserError(f"--parameters {item!r}: write COMPONENT=FILE.ssv")
+        from .design_report import read_gains
+
+        try:
+            values = read_gains(Path(path))
+        except (OSError, ValueError) as exc:
+            raise UserError(f"--parameters {item}: cannot read {path}: {exc}") from None
+        overrides.update({f"{comp}.{k}": v for k, v in values.items()})
+    overrides.update(_pairs(args.set, "--set"))
     step_sizes = _pairs(args.step, "--step")
     replace = _pairs(args.replace, "--replace", str)
     for key, value in replace.items():
@@ -213,6 +228,87 @@ def export(args: argparse.Namespace) -> int:
     return 0
 
 
+STRUCTURES = {"paper": 0, "2dof": 1}
+
+
+def design(args: argparse.Namespace) -> int:
+    """The gains of the three loops and their exact sampled-data margins."""
+    from ..model import params
+    from .design_report import write_report
+
+    vehicle, current_loop = dict(params.VEHICLE), dict(params.CURRENT_LOOP)
+    for key, value in _pairs(args.set, "--set").items():
+        comp, _, var = key.partition(".")
+        target = {"Plant": vehicle, "Vehicle": vehicle, "CurrentLoop": current_loop}.get(comp)
+        if target is None or var not in target:
+            raise UserError(f"--set {key}: the design takes Plant.<{', '.join(vehicle)}> and "
+                            f"CurrentLoop.<{', '.join(current_loop)}>")
+        if not math.isfinite(value) or value <= 0:
+            raise UserError(f"--set {key}={value!r}: must be a positive number")
+        target[var] = value
+    if args.ts is not None and not (math.isfinite(args.ts) and args.ts > 0):
+        raise UserError(f"--ts {args.ts!r}: must be a positive number of seconds")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out {out}: exists and is not a folder")
+    out.mkdir(parents=True, exist_ok=True)
+    for path in write_report(out, vehicle, current_loop, args.ts):
+        print(f"wrote {path}")
+    print((out / "design.md").read_text())
+    return 0
+
+
+def compare(args: argparse.Namespace) -> int:
+    """The scenario library (or some of it) with each controller structure: one table,
+    overlaid figures."""
+    from . import scenario as sc
+    from .plots import plot_overlay
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    names = args.scenarios.split(",") if args.scenarios else list(sc.library())
+    for c in args.controller:
+        if c not in STRUCTURES:
+            raise UserError(f"--controller {c!r}: one of {', '.join(STRUCTURES)}")
+    rows, rc = [], 0
+    for name in names:
+        scn = sc.find(name)
+        runs = {}
+        for c in args.controller:
+            print(f"{scn.name} with the {c} controller", file=sys.stderr, flush=True)
+            try:
+                runs[c] = sc.run(scn, ssp=Path(args.ssp) if args.ssp else None,
+                                 overrides={"Controller.structure": STRUCTURES[c]},
+                                 stop_time=args.stop_time)
+            except MaglevError as exc:
+                print(f"maglev-cosim: {scn.name} ({c}): {exc}", file=sys.stderr)
+                rc = 1
+        if not runs:
+            continue
+        png = plot_overlay({c: o.result.data for c, o in runs.items()},
+                           out / f"{scn.name}.png", f"{scn.name}: " + " vs ".join(runs))
+        labels = list(next(iter(runs.values())).metrics)
+        for label in labels:
+            cells = []
+            for c in args.controller:
+                m = runs[c].metrics.get(label) if c in runs else None
+                if m is None or m["value"] is None:
+                    cells.append("n/a")
+                else:
+                    ok = "" if m["pass"] is None else (" ok" if m["pass"] else " FAIL")
+                    cells.append(f"{m['value']:.4g} {m['unit']}{ok}")
+            rows.append(f"| {scn.name} | {label} | " + " | ".join(cells) + " |")
+        rows.append(f"| {scn.name} | figure | ![{scn.name}]({png.name}) |"
+                    + " |" * (len(args.controller) - 1))
+    head = ["# Controllers compared", "",
+            "| scenario | metric | " + " | ".join(args.controller) + " |",
+            "|---|---|" + "---|" * len(args.controller)]
+    report = out / "compare.md"
+    report.write_text("\n".join(head + rows) + "\n")
+    print(f"wrote {report}")
+    return rc
+
+
 def list_scenarios(args: argparse.Namespace) -> int:
     from . import scenario as sc
 
@@ -240,6 +336,8 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--output-interval", type=float, default=None, help="seconds")
     r.add_argument("--set", action="append", default=[], metavar="COMP.VAR=VALUE",
                    help="override a parameter or an unconnected input's start value")
+    r.add_argument("--parameters", action="append", default=[], metavar="COMP=FILE.ssv",
+                   help="a parameter set for a component (e.g. the gains `design` writes)")
     r.add_argument("--step", action="append", default=[], metavar="COMP=SECONDS",
                    help="a component's step size")
     r.add_argument("--base-step", type=float, default=None, help="seconds")
@@ -255,8 +353,24 @@ def main(argv: list[str] | None = None) -> int:
     e.add_argument("dir", help="output folder: NAME.ssp and NAME.json")
     e.add_argument("--ssp", default=None, help=f"system (default {DEFAULT_SSP})")
     e.add_argument("--set", action="append", default=[], metavar="COMP.VAR=VALUE")
+    c = sub.add_parser("compare", help="the scenario library with each controller structure")
+    c.add_argument("--controller", nargs="+", default=["paper", "2dof"],
+                   help="structures to compare (paper, 2dof)")
+    c.add_argument("--scenarios", default=None, help="comma-separated names (default: all)")
+    c.add_argument("--ssp", default=None, help=f"system (default {DEFAULT_SSP})")
+    c.add_argument("--out", default="compare", help="output folder")
+    c.add_argument("--stop-time", type=float, default=None, help="seconds")
+    d = sub.add_parser("design", help="gains and exact sampled-data margins of the loops")
+    d.add_argument("--out", default="design", help="output folder")
+    d.add_argument("--set", action="append", default=[], metavar="Plant.VAR=VALUE",
+                   help="a vehicle or current-loop parameter (Plant.M, CurrentLoop.Kp, ...)")
+    d.add_argument("--ts", type=float, default=None, help="controller sample period [s]")
     args = ap.parse_args(argv)
     try:
+        if args.command == "design":
+            return design(args)
+        if args.command == "compare":
+            return compare(args)
         if args.command == "scenarios":
             return list_scenarios(args)
         if args.command == "export":

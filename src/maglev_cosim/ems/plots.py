@@ -85,3 +85,32 @@ def plot_columns(data: np.ndarray, names: list[str], path: str | Path,
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def plot_overlay(runs: dict[str, np.ndarray], path: str | Path, title: str = "") -> Path:
+    """The mean gap, the gap reference and the coil currents of several runs, overlaid."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
+    for k, (label, d) in enumerate(runs.items()):
+        color = f"C{k}"
+        gap = sum(d[g] for g in GAPS) / 4.0
+        ax[0].plot(d["time"], gap * 1e3, color=color, label=f"{label}: mean gap")
+        if "Controller.z_ref" in d.dtype.names:
+            ax[0].plot(d["time"], d["Controller.z_ref"] * 1e3, "--", color=color, lw=0.8,
+                       label=f"{label}: z_ref")
+        for n, name in enumerate(CURRENTS):
+            ax[1].plot(d["time"], d[name], color=color, lw=0.8,
+                       label=f"{label}" if n == 0 else None)
+    ax[0].set_ylabel("gap [mm]")
+    ax[0].invert_yaxis()
+    ax[1].set_ylabel("coil currents [A]")
+    ax[1].set_xlabel("time [s]")
+    for a in ax:
+        a.grid(True, alpha=0.3)
+        a.legend(fontsize="small")
+    fig.suptitle(title)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -49,6 +49,7 @@ def _controller_inputs(t: float) -> dict[str, float]:
     gaps = (6.0e-3, 6.1e-3, 5.9e-3, 6.0e-3)  # 1 mm above the command, a little rolled
     u = {f"gap[{n}]": gaps[n - 1] for n in range(1, 5)}
     u.update({"z_cmd": 5e-3, "alpha_cmd": 1e-4 if t >= 0.02 else 0.0, "beta_cmd": 0.0})
+    u.update({f"i[{n}]": 6.0 for n in range(1, 5)})  # coils that carry current: no fault
     return u
 
 
@@ -66,8 +67,8 @@ EXPERIMENTS: dict[str, Experiment] = {
         "0.3 s -150 V on all coils: the currents decay, the vehicle falls back onto the skids",
         0.5, 5e-5, 20, _plant_inputs, {}),
     "Controller": Experiment(
-        "Gaps held 1 mm above the 5 mm command, slightly rolled; a roll command of 0.1 mrad "
-        "at 0.02 s: prefilter, PID with anti-windup, allocation",
+        "Gaps held 1 mm above the 5 mm command, slightly rolled, measured currents 6 A; a "
+        "roll command of 0.1 mrad at 0.02 s: prefilter, PID with anti-windup, allocation",
         0.05, 5e-5, 4, _controller_inputs, {}),
     "CurrentLoop": Experiment(
         "References 5/10/15/25 A, measured currents rising in 1 ms steps to the (clipped) "

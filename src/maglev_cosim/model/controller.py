@@ -336,7 +336,9 @@ class Controller(SampledBlock):
         part from the estimate, the mode currents as force and moment changes at the
         nominal force per current."""
         p = self.p
-        est = self._frozen or self._est or [p["M_model"] * p["g_model"], 0.0, 0.0]
+        est = self._frozen or self._est
+        if est is None or not est[0] > 0.0:  # no usable estimate: the model's weight
+            est = [p["M_model"] * p["g_model"], 0.0, 0.0]
         k = p["k_model"]
         g0 = 5e-3  # the force per current at the nominal gap: k_i = 2 F0 / I0
         f0 = est[0] / 4.0

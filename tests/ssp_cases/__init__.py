@@ -1,0 +1,1 @@
+"""SSP systems of the plain-C Lag FMU, one SSP feature each (tests/test_ssp_features.py)."""
