@@ -6,10 +6,10 @@ the OSP tools (libcosim, ecos) accept (see `maglev_cosim.cosim.ssp`).
 
 from __future__ import annotations
 
-import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
+from ..archive import write_zip
 from ..cosim.ssp import SSD_NAME, num, osp_annotation, pretty, q, units_element
 from ..errors import SspError
 from ..model.declaration import BlockInterface
@@ -98,13 +98,12 @@ def write_sources(folder: Path) -> list[Path]:
 def pack(source_folder: Path, fmu_dir: Path, archive: Path) -> Path:
     """<archive>.ssp: the SSD at the root, FMUs and .ssv files under resources/."""
     source_folder, fmu_dir = Path(source_folder), Path(fmu_dir)
-    with zipfile.ZipFile(archive, "w", zipfile.ZIP_DEFLATED) as z:
-        z.write(source_folder / SSD_NAME, SSD_NAME)
-        for f in sorted((source_folder / "resources").glob("*.ssv")):
-            z.write(f, f"resources/{f.name}")
-        for comp in BLOCKS:
-            fmu = fmu_dir / f"{comp}.fmu"
-            if not fmu.exists():
-                raise SspError(f"component {comp}: FMU {fmu} not built")
-            z.write(fmu, f"resources/{comp}.fmu")
-    return archive
+    entries = [(SSD_NAME, (source_folder / SSD_NAME).read_bytes())]
+    entries += [(f"resources/{f.name}", f.read_bytes())
+                for f in sorted((source_folder / "resources").glob("*.ssv"))]
+    for comp in BLOCKS:
+        fmu = fmu_dir / f"{comp}.fmu"
+        if not fmu.exists():
+            raise SspError(f"component {comp}: FMU {fmu} not built")
+        entries.append((f"resources/{comp}.fmu", fmu.read_bytes()))
+    return write_zip(Path(archive), entries)

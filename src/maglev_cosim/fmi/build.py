@@ -29,6 +29,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..archive import write_zip
 from ..errors import BuildError
 
 PACKAGE = Path(__file__).resolve().parents[1]  # the maglev_cosim folder
@@ -222,22 +223,26 @@ def compile_shim(dest: Path) -> Path:
 
 def _install_shim(fmu: Path, model: str) -> None:
     """Put the shim in front of PythonFMU's library: binaries/linux64/<model>.so is the
-    shim, PythonFMU's library becomes binaries/linux64/pythonfmu-export.so."""
+    shim, PythonFMU's library becomes binaries/linux64/pythonfmu-export.so.  Only what
+    was built and tested here is shipped: PythonFMU's own Windows DLL (without the shim
+    and the fixes) is left out.  The archive is rewritten deterministically."""
     ours = f"binaries/linux64/{model}.so"
     with tempfile.TemporaryDirectory() as tmp:
         shim = compile_shim(Path(tmp) / "shim.so")
-        rebuilt = Path(tmp) / fmu.name
-        with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(rebuilt, "w",
-                                                           zipfile.ZIP_DEFLATED) as zout:
+        entries = []
+        with zipfile.ZipFile(fmu) as zin:
             for item in zin.infolist():
+                if item.is_dir() or item.filename.startswith("binaries/") and \
+                        not item.filename.startswith("binaries/linux64/"):
+                    continue
                 data = zin.read(item.filename)
                 if item.filename == ours:
-                    zout.writestr("binaries/linux64/pythonfmu-export.so",
-                                  patch_pythonfmu_exit(data))
-                    zout.write(shim, ours)
+                    entries.append(("binaries/linux64/pythonfmu-export.so",
+                                    patch_pythonfmu_exit(data)))
+                    entries.append((ours, shim.read_bytes()))
                 else:
-                    zout.writestr(item, data)
-        shutil.move(rebuilt, fmu)
+                    entries.append((item.filename, data))
+        write_zip(fmu, entries)
 
 
 def elf_symbol_offset(data: bytes, name: str) -> int:

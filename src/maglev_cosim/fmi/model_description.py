@@ -11,10 +11,9 @@ true of these FMUs.
 
 from __future__ import annotations
 
-import datetime
 from xml.etree.ElementTree import Element, SubElement
 
-from ..model.declaration import INPUT, OUTPUT, PARAMETER, BlockInterface
+from ..model.declaration import INPUT, PARAMETER, BlockInterface
 from ..model.units import base_units
 
 LOG_CATEGORIES = {
@@ -27,7 +26,9 @@ LOG_CATEGORIES = {
 
 # what these FMUs can do (each claim has a test)
 CAPABILITIES = {
-    "needsExecutionTool": "true",  # a Python 3 shared library on the target machine
+    # the FMU runs in-process from its own shared library; what it needs there (a Python 3
+    # shared library) is a run-time dependency, not an external tool (README)
+    "needsExecutionTool": "false",
     "canHandleVariableCommunicationStepSize": "true",
     "canInterpolateInputs": "false",
     "maxOutputDerivativeOrder": "0",
@@ -51,8 +52,7 @@ def build(block: BlockInterface, guid: str, generation_tool: str) -> Element:
         "guid": guid,
         "description": block.description,
         "generationTool": generation_tool,
-        "generationDateAndTime": datetime.datetime.now(datetime.UTC)
-        .isoformat(timespec="seconds").replace("+00:00", "Z"),
+        # no generationDateAndTime: the same sources give the same FMU, byte for byte
         "variableNamingConvention": "structured",
     })
     SubElement(root, "CoSimulation", {"modelIdentifier": block.name, **CAPABILITIES})
@@ -87,15 +87,19 @@ def build(block: BlockInterface, guid: str, generation_tool: str) -> Element:
     ms = SubElement(root, "ModelStructure")
     outs = SubElement(ms, "Outputs")
     for v in block.outputs:
+        # an empty dependencies list with an (empty) dependenciesKind: "depends on no
+        # input", which some readers take for "no information" without the kind
         attrs = {"index": str(index[v.name]),
-                 "dependencies": " ".join(str(index[d]) for d in v.depends)}
-        if v.depends:
-            attrs["dependenciesKind"] = " ".join(v.dependency_kinds())
+                 "dependencies": " ".join(str(index[d]) for d in v.depends),
+                 "dependenciesKind": " ".join(v.dependency_kinds())}
         SubElement(outs, "Unknown", attrs)
     init = SubElement(ms, "InitialUnknowns")
-    for v in block.variables:
-        if v.causality == OUTPUT:
-            # no `dependencies`: at initialization an output may depend on any input or
-            # exact parameter (the conservative reading, which is true here)
-            SubElement(init, "Unknown", index=str(index[v.name]))
+    params = [index[v.name] for v in block.parameters]  # all initial="exact"
+    for v in block.outputs:
+        # at initialization an output follows the exact parameters and the inputs it
+        # depends on then (the declaration's initial_depends)
+        deps = sorted(params + [index[d] for d in v.initial_dependencies()])
+        SubElement(init, "Unknown", {"index": str(index[v.name]),
+                                     "dependencies": " ".join(map(str, deps)),
+                                     "dependenciesKind": " ".join(["dependent"] * len(deps))})
     return root

@@ -12,6 +12,7 @@ _C = params.CONTROLLER
 # the default gains, by the design rule for the reference vehicle and current loop
 _G = design.gains_to_parameters(design.design_controller(_P, params.CURRENT_LOOP))
 _K = magnet.force_constant(_P)
+_GAPS = tuple(f"gap[{n}]" for n in range(1, 5))
 
 
 def _loop_params(mode: str, unit_err: str, what: str) -> list[Variable]:
@@ -114,10 +115,16 @@ CONTROLLER = BlockInterface(
         ]
         + vector("i_ref", OUTPUT, "discrete", "A", "Current reference of coil {n}")
         + [
-            Variable("z_ref", OUTPUT, "discrete", "m", "Gap reference after the prefilter"),
-            Variable("z_est", OUTPUT, "discrete", "m", "Centre gap from the four gaps (eq. 10a)"),
-            Variable("alpha_est", OUTPUT, "discrete", "rad", "Roll from the four gaps (eq. 10b)"),
-            Variable("beta_est", OUTPUT, "discrete", "rad", "Pitch from the four gaps (eq. 10c)"),
+            # before the first sample these show the measured modes: at initialization
+            # they follow the gap inputs
+            Variable("z_ref", OUTPUT, "discrete", "m", "Gap reference after the prefilter",
+                     initial_depends=_GAPS),
+            Variable("z_est", OUTPUT, "discrete", "m", "Centre gap from the four gaps (eq. 10a)",
+                     initial_depends=_GAPS),
+            Variable("alpha_est", OUTPUT, "discrete", "rad", "Roll from the four gaps (eq. 10b)",
+                     initial_depends=_GAPS),
+            Variable("beta_est", OUTPUT, "discrete", "rad", "Pitch from the four gaps (eq. 10c)",
+                     initial_depends=_GAPS),
             Variable("i_z", OUTPUT, "discrete", "A", "Heave control current (mode coordinates)"),
             Variable("i_alpha", OUTPUT, "discrete", "A", "Roll control current"),
             Variable("i_beta", OUTPUT, "discrete", "A", "Pitch control current"),

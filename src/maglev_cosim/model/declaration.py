@@ -41,6 +41,9 @@ class Variable:
     # ... and the FMI dependenciesKind of each ("constant": the output is that input
     # plus terms of other variables, a unit sensitivity; "dependent": anything else)
     depends_kind: tuple[str, ...] = ()
+    # for outputs: the inputs this output depends on during initialization, where they
+    # differ from `depends` (None: the same)
+    initial_depends: tuple[str, ...] | None = None
 
     def check(self, value: float) -> str | None:
         """Return why `value` is not acceptable for this variable, or None."""
@@ -61,6 +64,9 @@ class Variable:
 
     def dependency_kinds(self) -> tuple[str, ...]:
         return self.depends_kind or ("dependent",) * len(self.depends)
+
+    def initial_dependencies(self) -> tuple[str, ...]:
+        return self.depends if self.initial_depends is None else self.initial_depends
 
 
 @dataclass(frozen=True)
@@ -90,6 +96,10 @@ class BlockInterface:
                     raise ValueError(f"{self.name}.{v.name} depends on unknown input {d!r}")
             if v.depends_kind and len(v.depends_kind) != len(v.depends):
                 raise ValueError(f"{self.name}.{v.name}: one dependency kind per dependency")
+            for d in v.initial_dependencies():
+                if d not in index or self.variables[index[d]].causality != INPUT:
+                    raise ValueError(f"{self.name}.{v.name} depends initially on unknown "
+                                     f"input {d!r}")
 
     def __getitem__(self, name: str) -> Variable:
         try:

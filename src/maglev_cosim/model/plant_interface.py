@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 from . import params
 from .declaration import INPUT, OUTPUT, PARAMETER, BlockInterface, Variable, vector
 from .declaration import param as _param
 
 _P = params.VEHICLE
+# at initialization the body rests on the stops, which the rail moves: every output
+# may follow every rail input then
+_RAILS = tuple(f"rail[{n}]" for n in range(1, 5))
 
 PLANT = BlockInterface(
     name="Plant",
@@ -122,3 +127,9 @@ PLANT = BlockInterface(
         ]
     ),
 )
+
+PLANT = BlockInterface(
+    PLANT.name, PLANT.description,
+    tuple(replace(v, initial_depends=_RAILS) if v.causality == OUTPUT and v.name != "steps"
+          else v for v in PLANT.variables),
+    PLANT.default_step)
