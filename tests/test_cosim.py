@@ -172,9 +172,28 @@ def test_replacement_with_mismatched_ports_names_every_port(system_ssp, fmu_dir,
     with pytest.raises(CosimError) as err:
         Simulation(system_ssp, replace={"Controller": bad})
     msg = str(err.value)
-    assert "no variable 'gap[3]'" in msg
+    assert "no variable 'gap[3]'" in msg  # a connected port: required
     assert "z_cmd is a parameter, the connector an input" in msg
-    assert "no variable 'i_alpha'" in msg
+    assert "i_alpha" not in msg  # only recorded: a note, not a problem ...
+    with pytest.raises(CosimError, match="no variable 'i_alpha'"):  # ... unless strict
+        Simulation(system_ssp, replace={"Controller": bad}, strict=True)
+
+
+def test_a_replacement_without_the_unconnected_ports_runs_with_notes(system_ssp, fmu_dir,
+                                                                     tmp_path):
+    def edit(root):
+        mv = root.find("ModelVariables")
+        for sv in list(mv):
+            if sv.get("name") in ("i_alpha", "z_est"):
+                mv.remove(sv)
+        ms = root.find("ModelStructure")
+        for child in list(ms):
+            ms.remove(child)
+
+    lean = _fmu_variant(fmu_dir / "Controller.fmu", tmp_path / "Lean.fmu", edit)
+    sim = Simulation(system_ssp, replace={"Controller": lean})
+    assert any("no variable 'i_alpha'" in n for n in sim.notes)
+    assert "Controller.i_alpha" not in sim.outputs()
 
 
 def _unit_variant(fmu_dir, tmp_path, name, unit, base):

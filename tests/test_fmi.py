@@ -122,12 +122,14 @@ def clean_env():
     return {"PATH": "/usr/bin:/bin", "HOME": os.environ.get("HOME", "/tmp")}
 
 
-def host_script(block, n_steps, seed, instances=1):
+def host_script(block, n_steps, seed, instances=1, start=None):
     itf = BLOCKS[block]
     vr = {v.name: k for k, v in enumerate(itf.variables)}
-    start, _ = WARMUP[block]
+    start = WARMUP[block][0] if start is None else start
     rnd = random.Random(seed)
-    lines = [f"N {instances}"] + [f"P {vr[k]} {v!r}" for k, v in start.items()] + ["I"]
+    lines = [f"N {instances}"] + [
+        f"Q {vr[k]} {int(v)}" if itf[k].type == "Integer" else f"P {vr[k]} {v!r}"
+        for k, v in start.items()] + ["I"]
     lines.append("O " + " ".join(str(vr[v.name]) for v in itf.outputs if v.type == "Real"))
     seq = []
     dt = itf.default_step
@@ -153,12 +155,13 @@ def python_run(fmu_path, block, start, seq):
     return run_fmu(fmu_path, block, seq, BLOCKS[block].default_step, start, names=outs)
 
 
-@pytest.mark.parametrize("block", BLOCK_NAMES)
-def test_c_host_runs_each_fmu_like_python(fmu_dir, c_host, tmp_path, block):
+@pytest.mark.parametrize("block, start", [(b, None) for b in BLOCK_NAMES]
+                         + [("Controller", {"structure": 1})])  # two degrees of freedom
+def test_c_host_runs_each_fmu_like_python(fmu_dir, c_host, tmp_path, block, start):
     fmu_path = fmu_dir / f"{block}.fmu"
     unzip = extract(str(fmu_path), str(tmp_path / "fmu"))
     guid = md(fmu_dir, block).get("guid")
-    text, start, seq = host_script(block, 300, seed=11, instances=2)
+    text, start, seq = host_script(block, 300, seed=11, instances=2, start=start)
     script = tmp_path / "script.txt"
     script.write_text(text)
     proc = subprocess.run([str(c_host), unzip, block, guid, str(script)], env=clean_env(),
@@ -284,7 +287,7 @@ MEMORY_SCRIPT = textwrap.dedent("""
         assert f["fmi2DoStep"](c, 0.0, 5e-5, 1) == 0
         f["fmi2Terminate"](c)
         f["fmi2FreeInstance"](c)
-    for _ in range(100):
+    for _ in range(500):  # the allocator's pools fill first: a leak is what goes on after
         cycle()
     r0 = rss()
     for _ in range(500):

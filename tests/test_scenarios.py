@@ -144,9 +144,11 @@ def test_sensor_noise_reports_the_true_gap_rms_beside_the_measured_one(runs):
 
 
 @pytest.mark.slow
-def test_coil_fault_with_the_papers_controller_misses_its_limits(runs):
-    """Expected: the paper's controller has no fault handling (the control issue)."""
-    o = runs("coil-fault")
+def test_coil_fault_with_the_papers_controller_alone_misses_its_limits(system_ssp):
+    """Without the supervisor (the paper's controller alone) the vehicle bangs against the
+    catcher; with it (the scenario as written) it lands: test_control.py."""
+    o = sc.run(sc.find("coil-fault"), ssp=system_ssp,
+               overrides={"Controller.supervisor": 0}, stop_time=2.0)
     assert o.result["Plant.i[4]"][-1] == pytest.approx(0.0, abs=1e-9)
     assert o.metrics["catcher_contacts"]["pass"] is False
 

@@ -67,6 +67,7 @@ int main(int argc, char **argv)
     fmi2EnterInitializationModeTYPE *enter;
     fmi2ExitInitializationModeTYPE *exit_init;
     fmi2SetRealTYPE *set_real;
+    fmi2SetIntegerTYPE *set_integer;
     fmi2GetRealTYPE *get_real;
     fmi2DoStepTYPE *do_step;
     fmi2ResetTYPE *reset;
@@ -88,6 +89,7 @@ int main(int argc, char **argv)
     SYM(instantiate, "fmi2Instantiate") SYM(setup, "fmi2SetupExperiment")
     SYM(enter, "fmi2EnterInitializationMode") SYM(exit_init, "fmi2ExitInitializationMode")
     SYM(set_real, "fmi2SetReal") SYM(get_real, "fmi2GetReal") SYM(do_step, "fmi2DoStep")
+    SYM(set_integer, "fmi2SetInteger")
     SYM(reset, "fmi2Reset") SYM(terminate, "fmi2Terminate")
     SYM(free_instance, "fmi2FreeInstance")
 
@@ -118,6 +120,10 @@ int main(int argc, char **argv)
             fmi2ValueReference vr = (fmi2ValueReference)strtoul(p, &p, 10);
             fmi2Real v = strtod(p, &p);
             for (k = 0; k < n; k++) CHECK(set_real(inst[k], &vr, 1, &v), "setReal");
+        } else if (cmd == 'Q') {  /* an Integer parameter */
+            fmi2ValueReference vr = (fmi2ValueReference)strtoul(p, &p, 10);
+            fmi2Integer v = (fmi2Integer)strtol(p, &p, 10);
+            for (k = 0; k < n; k++) CHECK(set_integer(inst[k], &vr, 1, &v), "setInteger");
         } else if (cmd == 'I') {
             for (k = 0; k < n; k++) {
                 CHECK(setup(inst[k], fmi2False, 0.0, 0.0, fmi2False, 0.0), "setup");

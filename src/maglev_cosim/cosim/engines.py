@@ -70,7 +70,8 @@ def run_engine(engine: str, system: ssp.System | str | Path, stop_time: float | 
                             "path 'utf-8') and an action off its step grid never fires; "
                             "run it with --engine internal or --engine libcosim")
     return _run_external(engine, sim, stop_time, record, output_interval,
-                         dict(parameters or {}), dict(replace or {}), events, signals)
+                         dict(parameters or {}), dict(replace or {}), events, signals,
+                         progress)
 
 
 def engine_available(engine: str) -> str | None:
@@ -106,7 +107,7 @@ def export_package(sim: Simulation, dest: Path, name: str, stop_time: float | No
         unpacked = folder or Path(tmp) / "system"
         materialize(sim.system, unpacked, parameters=parameters, step_sizes=sim.step_sizes,
                     base_step=sim.base_step, replace=replace,
-                    parameter_set_name=_SET_NAME)
+                    parameter_set_name=_SET_NAME, rename=renames(sim))
         archive = dest / f"{name}.ssp"
         with zipfile.ZipFile(archive, "w", zipfile.ZIP_DEFLATED) as z:
             for f in sorted(unpacked.rglob("*")):
@@ -128,6 +129,11 @@ def export_package(sim: Simulation, dest: Path, name: str, stop_time: float | No
     return archive, scenario
 
 
+def renames(sim: Simulation) -> dict[str, dict[str, str]]:
+    """The mappings a Simulation uses, as {component: {system name: FMU name}}."""
+    return {c: {k: v for k, (v, _) in m.items()} for c, m in sim.mappings.items()}
+
+
 def _scenario_type(fmi_type: str) -> str:
     return {"Enumeration": "Integer"}.get(fmi_type, fmi_type)
 
@@ -135,7 +141,16 @@ def _scenario_type(fmi_type: str) -> str:
 def _run_external(engine: str, sim: Simulation, stop_time: float | None,
                   record: Iterable[str] | None, output_interval: float | None,
                   parameters: dict, replace: dict, events: list[Event] | None = None,
-                  signals: list[InputSignal] | None = None) -> Result:
+                  signals: list[InputSignal] | None = None,
+                  progress: Progress | None = None) -> Result:
+    """The same checks, stop time and output instants as the internal master (the last
+    row is the stop time; ecos, which records every `every` steps only, records at the
+    greatest common divisor of the interval and the run, and the rows between are
+    dropped).  `progress` is told the start and the end.  Ctrl-C raises RunInterrupted
+    and a failing engine RunFailed, each with no rows (the child keeps its rows until
+    it ends)."""
+    from .master import RunFailed, RunInterrupted
+
     missing = engine_available(engine)
     if missing:
         raise SettingsError(missing)
@@ -151,29 +166,62 @@ def _run_external(engine: str, sim: Simulation, stop_time: float | None,
         if comp not in sim.comps or var not in sim.comps[comp].fmu.variables:
             raise SettingsError(f"record {key}: no such component variable")
         pairs.append([key, sim.comps[comp].fmu.variables[var].type])
-    with tempfile.TemporaryDirectory(prefix=f"{engine}_") as tmp:
-        folder = Path(tmp) / "system"
-        # the same package `maglev-cosim export` writes, run from its unpacked system
-        _, scenario = export_package(sim, Path(tmp) / "package", "run", stop_time,
-                                     parameters, replace, events or [], signals or [],
-                                     folder=folder)
-        out = Path(tmp) / "rows.npy"
-        cmd = [sys.executable, "-m", "maglev_cosim.cosim.third_party", engine, str(folder),
-               "--base-step", repr(base), "--ticks", str(plan.n_ticks),
-               "--every", str(plan.every), "--record", json.dumps(pairs),
-               "--components", json.dumps(list(sim.comps)), "--parameter-set", _SET_NAME,
-               "--out", str(out)] + (["--scenario", str(scenario)] if scenario else [])
-        proc = subprocess.run(cmd, capture_output=True, text=True)
-        if proc.returncode != 0 or not out.exists():
-            tail = "\n".join((proc.stderr or proc.stdout).strip().splitlines()[-8:])
-            raise CosimError(f"{engine} failed (exit {proc.returncode}): {tail}")
-        rows = np.load(out)
-        meta = json.loads(out.with_suffix(".json").read_text())
-    # engines report time as accumulated floats: put it back on the tick grid
-    rows[:, 0] = np.round(rows[:, 0] / base) * base
+    every = plan.every
+    if engine == "ecos" and plan.n_ticks % every:
+        every = math.gcd(every, plan.n_ticks)
+    child_rows = plan.n_ticks // every + 1
+    settings.check_record(plan.rows, len(pairs) + 1)
+    # the child keeps its rows as Python lists of floats until it ends
+    settings.check_record(child_rows, len(pairs) + 1, bytes_per_value=40,
+                          who=f"the {engine} process's record")
     ints = {k for k, t in pairs if t in ("Integer", "Enumeration")}
+
+    def no_rows() -> Result:
+        return Result(structured([k for k, _ in pairs], ints, np.empty((0, len(pairs) + 1))),
+                      {}, 0.0, complete=False, time_reached=plan.start_time)
+
+    stop = plan.stop_time
+    if progress is not None:
+        progress(0.0, stop)
+    try:
+        with tempfile.TemporaryDirectory(prefix=f"{engine}_") as tmp:
+            folder = Path(tmp) / "system"
+            # the same package `maglev-cosim export` writes, run from its unpacked system
+            _, scenario = export_package(sim, Path(tmp) / "package", "run", stop_time,
+                                         parameters, replace, events or [], signals or [],
+                                         folder=folder)
+            out = Path(tmp) / "rows.npy"
+            cmd = [sys.executable, "-m", "maglev_cosim.cosim.third_party", engine,
+                   str(folder), "--base-step", repr(base), "--ticks", str(plan.n_ticks),
+                   "--every", str(every), "--record", json.dumps(pairs),
+                   "--components", json.dumps(list(sim.comps)), "--parameter-set",
+                   _SET_NAME, "--out", str(out)] + (["--scenario", str(scenario)]
+                                                    if scenario else [])
+            proc = subprocess.run(cmd, capture_output=True, text=True)
+            if proc.returncode != 0 or not out.exists():
+                # the child's last word (a traceback's last line is its exception)
+                lines = [x.strip() for x in (proc.stderr or proc.stdout or "").splitlines()]
+                tail = next((x for x in reversed(lines) if x), "no message")
+                raise RunFailed(f"{engine} failed (exit {proc.returncode}): {tail}", no_rows(),
+                                plan.start_time, f"{engine} failed")
+            rows = np.load(out)
+            meta = json.loads(out.with_suffix(".json").read_text())
+    except KeyboardInterrupt:
+        raise RunInterrupted(f"interrupted by the user (the {engine} run keeps no rows "
+                             "until it ends)", no_rows(), plan.start_time,
+                             "interrupted by the user") from None
+    if rows.ndim != 2 or rows.shape[0] == 0:
+        raise RunFailed(f"{engine} recorded no rows", no_rows(), plan.start_time,
+                        f"{engine} failed")
+    # engines report time as accumulated floats: put it back on the tick grid
+    ticks = np.round(rows[:, 0] / base)
+    rows[:, 0] = ticks * base
+    if every != plan.every:  # ecos: only the record instants and the stop time
+        rows = rows[(ticks % plan.every == 0) | (ticks == plan.n_ticks)]
     data = structured([k for k, _ in pairs], ints, rows)
     if not math.isclose(data["time"][-1], plan.n_ticks * base, rel_tol=1e-9):
         raise CosimError(f"{engine}: ran to t = {data['time'][-1]!r} s, not "
                          f"{plan.stop_time!r} s")
+    if progress is not None:
+        progress(stop, stop)
     return Result(data, {k: int(v) for k, v in meta["steps"].items()}, meta["wall"])

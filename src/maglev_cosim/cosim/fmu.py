@@ -47,6 +47,19 @@ class Fmu:
             raise FmuError(f"{self.path.name}: not a co-simulation FMU")
         self._unzip_dir = str(unzip_dir) if unzip_dir else None
         self.variables = {v.name: v for v in self.md.modelVariables}
+        self.system_names: dict[str, str] = {}  # FMU name -> the system's, where mapped
+
+    def use_names(self, mapping: Mapping[str, str]) -> None:
+        """Address variables by the system's names too ({system name: FMU name}); a mapped
+        name takes precedence over an FMU variable of the same name."""
+        own = {v.name: v for v in self.md.modelVariables}
+        for sys_name, fmu_name in mapping.items():
+            self.variables[sys_name] = own[fmu_name]
+            self.system_names[fmu_name] = sys_name
+
+    @property
+    def single_instance(self) -> bool:
+        return bool(self.md.coSimulation.canBeInstantiatedOnlyOncePerProcess)
 
     @property
     def unzip_dir(self) -> str:
@@ -62,6 +75,15 @@ class Fmu:
             raise FmuError(f"{self.md.modelName}: no variable {name!r}") from None
 
     def instantiate(self, instance_name: str, logging: bool = False) -> Instance:
+        """A new instance.  An FMU that can be instantiated only once per process is
+        refused a second time in this process (free or not): run it in a fresh one."""
+        if self.single_instance:
+            key = (str(self.path.resolve()), self.md.guid)
+            if key in _SINGLE_USED:
+                raise FmuError(f"{self.path.name} can be instantiated only once per process "
+                               "(canBeInstantiatedOnlyOncePerProcess) and was already "
+                               "instantiated in this one: run it in a new process")
+            _SINGLE_USED.add(key)
         return Instance(self, instance_name, logging)
 
 
@@ -73,6 +95,7 @@ def _log(env: object, instance: bytes, status: int, category: bytes, message: by
 
 
 _INSTANCES: dict[int, Instance] = {}
+_SINGLE_USED: set[tuple[str, str]] = set()  # single-instance FMUs instantiated here
 _NEXT_KEY = 0
 _LOGGER = fmi2CallbackLoggerTYPE(_log)
 _CALLOC = fmi2CallbackAllocateMemoryTYPE(calloc)
@@ -108,6 +131,7 @@ class Instance:
         self.messages: list[str] = []
         self.statuses: list[int] = []
         self.failed = False  # after an FMI error only fmi2FreeInstance is allowed
+        self._stepping = False  # fmi2Terminate only from step mode
         self.time = 0.0
         self._freed = False
         self._slave: FMU2Slave | None = None
@@ -189,6 +213,7 @@ class Instance:
 
     def exit_initialization_mode(self) -> None:
         self._call("fmi2ExitInitializationMode", self._slave.exitInitializationMode)
+        self._stepping = True
 
     def setup(self, start_time: float = 0.0, start_values: Mapping[str, float] | None = None,
               inputs: Mapping[str, float] | None = None) -> None:
@@ -225,7 +250,7 @@ class Instance:
         _INSTANCES.pop(self._key, None)
         s = self._slave
         try:
-            if not self.failed:  # after an error only fmi2FreeInstance is allowed
+            if not self.failed and self._stepping:  # fmi2Terminate from step mode only
                 s.fmi2Terminate(s.component)
         finally:
             # no freeLibrary: ctypes never unloads a library by itself

@@ -42,14 +42,12 @@ from ctypes import c_int
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-
 from ..errors import CosimError, FmuError, SettingsError
 from . import settings, ssp
 from .checks import check_ports
 from .fmu import STATUS, Fmu, Instance
 from .ports import Drive, Port, instrument
-from .result import Result, structured
+from .result import Recorder, Result
 from .signals import Event, InputSignal
 
 MODES = ("default", "libcosim", "ecos")
@@ -58,6 +56,26 @@ MODES = ("default", "libcosim", "ecos")
 _MAX_PHASES = 4096
 
 Progress = Callable[[float, float], None]
+
+
+class RunStopped(CosimError):
+    """A run that ended before its stop time.  `result` holds every row recorded until
+    then (`result.complete` is False), `time_reached` the master's time when it
+    stopped, `reason` why in a few words, `component` the FMU that failed, if one did."""
+
+    def __init__(self, message: str, result: Result, time_reached: float, reason: str,
+                 component: str | None = None) -> None:
+        super().__init__(message)
+        self.result, self.time_reached = result, time_reached
+        self.reason, self.component = reason, component
+
+
+class RunInterrupted(RunStopped):
+    """Interrupted by the user (Ctrl-C, SIGINT): the FMUs are freed, the rows kept."""
+
+
+class RunFailed(RunStopped):
+    """An FMU failed during the run: the FMUs are freed, the rows until then kept."""
 
 
 @dataclass
@@ -83,7 +101,14 @@ class Simulation:
                  step_sizes: Mapping[str, float] | None = None,
                  base_step: float | None = None,
                  replace: Mapping[str, str | Path] | None = None,
-                 mode: str = "default") -> None:
+                 mode: str = "default",
+                 maps: Mapping[str, Mapping[str, str] | str] | None = None,
+                 strict: bool = False,
+                 optional_inputs: Mapping[str, Iterable[str]] | None = None) -> None:
+        """`maps`: per component, {system name: FMU name} or "auto" (see `mapping`);
+        `strict`: parameter bindings an FMU lacks and unconnected connectors it has not
+        are errors, not notes; `optional_inputs`: per component, connected inputs a
+        replacement may lack (their connections are then dropped, with a note)."""
         if not isinstance(system, ssp.System):
             system = ssp.read(system)
         self.system = system
@@ -99,7 +124,17 @@ class Simulation:
         self.base_step = settings.base_step(system, base_step)
         ticks = settings.component_ticks(system, self.base_step, step_sizes)
         self.comps: dict[str, _Comp] = {}
+        self.notes: list[str] = []
+        self.mappings: dict[str, dict[str, tuple[str, str]]] = {}
         problems = []
+        maps = dict(maps or {})
+        for key in maps:
+            if key not in system.components:
+                raise SettingsError(f"map {key}: no component {key!r} in system {system.name}")
+        connected: dict[str, set[str]] = {n: set() for n in system.components}
+        for con in system.connections:
+            connected[con.start_element].add(con.start_connector)
+            connected[con.end_element].add(con.end_connector)
         for name, c in system.components.items():
             src = Path(replace.get(name, c.source))
             try:
@@ -107,13 +142,28 @@ class Simulation:
             except FmuError as exc:
                 problems.append(f"component {name}: {exc}")
                 continue
-            problems += check_ports(c, fmu, ticks[name] * self.base_step, system.units)
+            if name in maps:
+                try:
+                    self.mappings[name] = self._map(name, c, fmu, maps[name])
+                except SettingsError as exc:
+                    problems.append(str(exc))
+                    continue
+            problems += check_ports(c, fmu, ticks[name] * self.base_step, system.units,
+                                    connected[name], strict, self.notes,
+                                    set((optional_inputs or {}).get(name, ())))
             from .transforms import parameters_in_fmu_units  # values in the FMU's units
 
+            values = parameters_in_fmu_units(c, fmu, system.units)
+            # bindings the FMU lacks are dropped (a note, or a problem when strict)
             self.comps[name] = _Comp(name, fmu, ticks[name],
-                                     parameters_in_fmu_units(c, fmu, system.units))
+                                     {k: v for k, v in values.items() if k in fmu.variables})
+        # connections into inputs a replacement does not have are dropped (check_ports
+        # noted them, or refused them when strict)
+        self.connections = [con for con in system.connections
+                            if con.end_element not in self.comps
+                            or con.end_connector in self.comps[con.end_element].fmu.variables]
         self.connected_inputs = {(con.end_element, con.end_connector): con
-                                 for con in system.connections}
+                                 for con in self.connections}
         for key, value in (parameters or {}).items():
             comp, _, var = key.partition(".")
             if comp not in system.components or not var:
@@ -136,6 +186,22 @@ class Simulation:
         if problems:
             raise CosimError("; ".join(problems))
 
+    @staticmethod
+    def _map(name: str, comp: ssp.Component, fmu: Fmu,
+             given: Mapping[str, str] | str) -> dict[str, tuple[str, str]]:
+        from . import mapping
+
+        fmu_names = [v.name for v in fmu.md.modelVariables]
+        if given == "auto":
+            found = mapping.propose(list(comp.connectors), list(comp.parameters), fmu_names)
+        elif isinstance(given, str):
+            raise SettingsError(f"map {name}: {given!r} (give a mapping or 'auto')")
+        else:
+            mapping.check(given, fmu_names, f"map {name}")
+            found = {k: (v, "given") for k, v in given.items()}
+        fmu.use_names({k: v for k, (v, _) in found.items() if k != v})
+        return found
+
     @property
     def step_sizes(self) -> dict[str, float]:
         return {n: c.ticks * self.base_step for n, c in self.comps.items()}
@@ -156,7 +222,8 @@ class Simulation:
 
     def outputs(self) -> list[str]:
         """Every output of every component, "Component.variable"."""
-        return [f"{c}.{v.name}" for c, comp in self.comps.items()
+        return [f"{c}.{comp.fmu.system_names.get(v.name, v.name)}"
+                for c, comp in self.comps.items()
                 for v in comp.fmu.md.modelVariables if v.causality == "output"]
 
     # ---------------------------------------------------------------- running
@@ -225,28 +292,60 @@ class Simulation:
         `events` set a variable from the first step of its component at or after their
         time; `signals` drive unconnected inputs at every step start of their component.
         `time_calls` measures the time spent inside each FMI function (for benchmarks;
-        it adds a little overhead of its own)."""
+        it adds a little overhead of its own).
+
+        The last row is always the stop time, also when the run is not a whole number
+        of output intervals.  A record that would not fit in memory is refused before
+        anything runs (`settings.check_record`); the rows are kept in chunks allocated
+        as the run goes.  Ctrl-C (SIGINT, in the main thread) stops the run at the next
+        base step and raises `RunInterrupted` (a second one interrupts at once); an FMU
+        failing mid-run raises `RunFailed`; both free the FMUs and carry the rows
+        recorded until then in `.result`."""
         plan = settings.run_ticks(self.system, self.base_step,
                                   {n: c.ticks for n, c in self.comps.items()},
                                   stop_time, output_interval)
         names = list(record) if record is not None else self.outputs()
+        settings.check_record(plan.rows, len(names) + 1)
         drives = self._drives(plan, list(events), list(signals))
         for _, sigs in drives.values():
             for _, sig in sigs:
                 sig.reset()
+        import signal
+        import threading
+
+        stop: list[str] = []  # why the run should stop, once someone asked
+        failed: list[str] = []  # the components that reported an error
+
+        def on_sigint(signum: int, frame: object) -> None:
+            if stop:  # a second Ctrl-C: at once
+                raise KeyboardInterrupt
+            stop.append("interrupted by the user")
+
+        def on_error(name: str, *args: object, **kwargs: object) -> None:
+            failed.append(name)
+            self._raise(name, *args, **kwargs)
+
+        previous = None
+        if (threading.current_thread() is threading.main_thread()
+                and signal.getsignal(signal.SIGINT) is not None):
+            previous = signal.signal(signal.SIGINT, on_sigint)
         try:
             self._instantiate()
             ports = self._plan(names)
             for name, (evs, sigs) in drives.items():
                 ports[name].drive = Drive(ports[name], evs, sigs)
             for p in ports.values():
-                p.on_error = self._raise
+                p.on_error = on_error
             timers = instrument(ports) if time_calls else None
-            result = self._loop(ports, names, plan, progress)
+            result = self._loop(ports, names, plan, progress, stop, failed)
             result.call_times = timers
             return result
         finally:
-            self._free()
+            try:
+                self._free()
+            finally:
+                if previous is not None:
+                    signal.signal(signal.SIGINT, previous)
 
     def _instantiate(self) -> None:
         t0 = self.system.start_time
@@ -270,9 +369,10 @@ class Simulation:
         # each connection's unit conversions and transformation
         from .transforms import apply, connection_maps
 
-        maps = connection_maps(self.system, {n: c.fmu for n, c in self.comps.items()})
+        maps = connection_maps(self.system, {n: c.fmu for n, c in self.comps.items()},
+                               self.connections)
         for _ in range(len(self.comps)):
-            for con in self.system.connections:
+            for con in self.connections:
                 src, dst = self.comps[con.start_element], self.comps[con.end_element]
                 try:
                     value = apply(maps[con], src.inst.get([con.start_connector])[0])
@@ -307,7 +407,7 @@ class Simulation:
         inputs, and the wiring between their buffers."""
         conn: dict[str, list[str]] = {c: [] for c in self.comps}
         ins: dict[str, list[str]] = {c: [] for c in self.comps}
-        for con in self.system.connections:
+        for con in self.connections:
             if con.start_connector not in conn[con.start_element]:
                 conn[con.start_element].append(con.start_connector)
             if con.end_connector in ins[con.end_element]:
@@ -337,8 +437,9 @@ class Simulation:
             ports[name] = Port(name, c.inst, c.ticks, real_conn, real_in, rec_real, rec_int)
         from .transforms import connection_maps
 
-        maps = connection_maps(self.system, {n: c.fmu for n, c in self.comps.items()})
-        for con in self.system.connections:
+        maps = connection_maps(self.system, {n: c.fmu for n, c in self.comps.items()},
+                               self.connections)
+        for con in self.connections:
             src, dst = ports[con.start_element], ports[con.end_element]
             a, b = maps[con] or (None, 0.0)  # None: copied as it is
             dst.wires.append((dst.ri.index(con.end_connector), src.co_val,
@@ -346,21 +447,23 @@ class Simulation:
         return ports
 
     def _loop(self, ports: dict[str, Port], record: list[str], plan: settings.RunTicks,
-              progress: Progress | None) -> Result:
+              progress: Progress | None, stop: list[str] | None = None,
+              failed: list[str] | None = None) -> Result:
+        """Step the plan, recording as it goes.  `stop` non-empty stops it at the next
+        base step (RunInterrupted); an FMU error raises RunFailed.  Both carry the rows
+        recorded so far.  `failed` collects the components that reported an error."""
+        stop = [] if stop is None else stop
+        failed = [] if failed is None else failed
         comps = list(ports.values())
         cols = [ports[k.partition(".")[0]].buffer_of(k.partition(".")[2]) for k in record]
-        n_rows = plan.n_ticks // plan.every + 1
-        rows = np.empty((n_rows, len(cols) + 1))
-        row = 0
+        rec = Recorder(len(cols) + 1)
         base, t0 = plan.base_step, plan.start_time
 
         def sample(tick: int) -> None:
-            nonlocal row
-            r = rows[row]
+            r = rec.row()
             r[0] = t0 + tick * base
             for c, (arr, k) in enumerate(cols):
                 r[c + 1] = arr[k]
-            row += 1
 
         period = math.lcm(*(p.ticks for p in comps))
         if period <= _MAX_PHASES:
@@ -372,27 +475,48 @@ class Simulation:
             def due_at(tick: int) -> list[Port]:
                 return [p for p in comps if tick % p.ticks == 0]
 
-        for p in comps:  # outputs after initialization ...
-            p.fetch()
-            p.fetch_recorded()
-        for p in comps:  # ... and the inputs as propagated during it
-            p.push(None)
-        for p in comps:  # events and signals at the start
-            if p.drive is not None:
-                p.drive.apply(0, t0)
-        sample(0)
-        start = _time.perf_counter()
-        if self.mode == "ecos":
-            _run_ecos(comps, due_at, plan, sample, progress)
-        else:
-            _run_default(comps, due_at, plan, sample, progress,
-                         only_finishing=self.mode == "libcosim")
-        wall = _time.perf_counter() - start
         int_cols = {key for key, (arr, _) in zip(record, cols, strict=True)
                     if arr._type_ is c_int}
-        data = structured(record, int_cols, rows[:row])
-        return Result(data, {p.name: p.steps for p in comps}, wall,
-                      sum(p.calls for p in comps))
+        start = _time.perf_counter()
+
+        def result(complete: bool, reached: int) -> Result:
+            return Result(rec.structured(record, int_cols), {p.name: p.steps for p in comps},
+                          _time.perf_counter() - start, sum(p.calls for p in comps),
+                          complete=complete, time_reached=t0 + reached * base)
+
+        reached = 0
+        try:
+            for p in comps:  # outputs after initialization ...
+                p.fetch()
+                p.fetch_recorded()
+            for p in comps:  # ... and the inputs as propagated during it
+                p.push(None)
+            for p in comps:  # events and signals at the start
+                if p.drive is not None:
+                    p.drive.apply(0, t0)
+            sample(0)
+            start = _time.perf_counter()
+            if self.mode == "ecos":
+                reached = _run_ecos(comps, due_at, plan, sample, progress, stop)
+            else:
+                reached = _run_default(comps, due_at, plan, sample, progress, stop,
+                                       only_finishing=self.mode == "libcosim")
+        except (CosimError, KeyboardInterrupt) as exc:
+            reached = getattr(exc, "tick", reached)
+            t = settings.seconds(t0 + reached * base)
+            if stop or isinstance(exc, KeyboardInterrupt):  # or an FMU interrupted in a call
+                raise RunInterrupted(f"interrupted by the user at t = {t} s",
+                                     result(False, reached), t0 + reached * base,
+                                     "interrupted by the user") from None
+            who = failed[0] if failed else None
+            raise RunFailed(f"{exc} (stopped at t = {t} s)", result(False, reached),
+                            t0 + reached * base, "an FMU failed" if who else "failed",
+                            who) from None
+        if reached < plan.n_ticks:
+            t = settings.seconds(t0 + reached * base)
+            raise RunInterrupted(f"{stop[0]} at t = {t} s", result(False, reached),
+                                 t0 + reached * base, stop[0])
+        return result(True, reached)
 
     def _raise(self, name: str, call: str, status: int, inputs: dict | None = None) -> None:
         inst = self.comps[name].inst
@@ -414,63 +538,106 @@ def _report_every(n_ticks: int) -> int:
 
 def _run_default(comps: list[Port], due_at: Callable[[int], list[Port]],
                  plan: settings.RunTicks, sample: Callable[[int], None],
-                 progress: Progress | None, only_finishing: bool) -> None:
+                 progress: Progress | None, stop: list[str],
+                 only_finishing: bool) -> int:
     """Publish at step end: at each tick the components due first take their finished
     step's outputs, then their inputs, then step.  libcosim's rule pushes only from
-    sources finishing at the same tick."""
+    sources finishing at the same tick.  Ticks at which nothing is due and nothing is
+    recorded are skipped (a base step far below every component's costs nothing).
+    Returns the tick reached: `n_ticks`, or the tick at which `stop` became non-empty.
+    An exception gets the tick as `.tick`."""
     base, t0, n_ticks, every = plan.base_step, plan.start_time, plan.n_ticks, plan.every
     report = _report_every(n_ticks)
-    for tick in range(n_ticks):
-        due = due_at(tick)
-        t = t0 + tick * base
-        left = n_ticks - tick  # a component's last step ends at the stop time
-        if tick:
-            for p in due:  # their previous step ended now: its outputs count now
-                p.fetch()
-                if (-tick) % every < p.ticks:  # shown at a record tick before the next
-                    p.fetch_recorded()
+    next_report = report
+    tick = 0
+    try:
+        while tick < n_ticks:
+            if stop:
+                return tick
+            due = due_at(tick)
+            if not due and tick % every:  # nothing happens until the next busy tick
+                tick = min([n_ticks, tick - tick % every + every]
+                           + [tick - tick % p.ticks + p.ticks for p in comps])
+                continue
+            t = t0 + tick * base
+            left = n_ticks - tick  # a component's last step ends at the stop time
+            if tick:
+                for p in due:  # their previous step ended now: its outputs count now
+                    p.fetch()
+                    if (-tick) % every < p.ticks:  # shown at a record tick before the next
+                        p.fetch_recorded()
+                for p in due:
+                    p.push(tick if only_finishing else None)
+                    if p.drive is not None:
+                        p.drive.apply(tick, t)
+                if tick % every == 0:
+                    sample(tick)
             for p in due:
-                p.push(tick if only_finishing else None)
-                if p.drive is not None:
-                    p.drive.apply(tick, t)
-            if tick % every == 0:
-                sample(tick)
-        for p in due:
-            p.step(t, (p.ticks if p.ticks <= left else left) * base)
-        if progress is not None and (tick + 1) % report == 0:
-            progress((tick + 1) * base, n_ticks * base)
-    for p in comps:  # every component's last step ends at the stop time
-        p.fetch()
-        p.fetch_recorded()
-    for p in comps:  # the inputs as they would be handed on
-        p.push(n_ticks if only_finishing else None)
-    if n_ticks % every == 0:
-        sample(n_ticks)
+                p.step(t, (p.ticks if p.ticks <= left else left) * base)
+            tick += 1
+            if progress is not None and tick >= next_report:
+                next_report += report * ((tick - next_report) // report + 1)
+                progress(tick * base, n_ticks * base)
+        tick = n_ticks
+        for p in comps:  # every component's last step ends at the stop time
+            p.fetch()
+            p.fetch_recorded()
+        for p in comps:  # the inputs as they would be handed on
+            p.push(n_ticks if only_finishing else None)
+        sample(n_ticks)  # the stop time, also when it is not a record tick
+    except BaseException as exc:  # where it stopped, for the partial result
+        exc.tick = tick
+        raise
+    return n_ticks
 
 
 def _run_ecos(comps: list[Port], due_at: Callable[[int], list[Port]],
               plan: settings.RunTicks, sample: Callable[[int], None],
-              progress: Progress | None) -> None:
+              progress: Progress | None, stop: list[str]) -> int:
     """ecos: step, then transfer every connection from the sources' latest outputs
-    after every base step."""
+    after every base step.  Idle ticks are skipped and the tick reached is returned, as
+    in `_run_default`."""
     base, t0, n_ticks, every = plan.base_step, plan.start_time, plan.n_ticks, plan.every
     report = _report_every(n_ticks)
-    for tick in range(n_ticks):
-        due = due_at(tick)
-        t = t0 + tick * base
-        left = n_ticks - tick
-        for p in due:
-            p.step(t, (p.ticks if p.ticks <= left else left) * base)
-        for p in due:
-            p.fetch()  # ecos: the latest outputs, whatever time they belong to
-            if (-(tick + 1)) % every < p.ticks:
+    next_report = report
+    tick = 0
+    try:
+        while tick < n_ticks:
+            if stop:
+                return tick
+            due = due_at(tick)
+            nxt = tick + 1
+            if not due and not due_at(nxt) and nxt % every and nxt < n_ticks:
+                # nothing steps, is handed on or recorded before the tick ahead of the next
+                # busy one
+                busy = min([n_ticks, nxt - nxt % every + every]
+                           + [nxt - nxt % p.ticks + p.ticks for p in comps])
+                tick = busy - 1
+                continue
+            t = t0 + tick * base
+            left = n_ticks - tick
+            for p in due:
+                p.step(t, (p.ticks if p.ticks <= left else left) * base)
+            for p in due:
+                p.fetch()  # ecos: the latest outputs, whatever time they belong to
+                if (-nxt) % every < p.ticks:
+                    p.fetch_recorded()
+            for p in due_at(nxt):  # transferred after every base step
+                p.push(None)
+                if p.drive is not None and nxt < n_ticks:
+                    p.drive.apply(nxt, t0 + nxt * base)
+            if nxt % every == 0:
+                sample(nxt)
+            tick = nxt
+            if progress is not None and tick >= next_report:
+                next_report += report * ((tick - next_report) // report + 1)
+                progress(tick * base, n_ticks * base)
+        tick = n_ticks
+        if n_ticks % every:  # the stop time, also when it is not a record tick
+            for p in comps:
                 p.fetch_recorded()
-        nxt = tick + 1
-        for p in due_at(nxt):  # transferred after every base step
-            p.push(None)
-            if p.drive is not None and nxt < n_ticks:
-                p.drive.apply(nxt, t0 + nxt * base)
-        if (tick + 1) % every == 0:
-            sample(tick + 1)
-        if progress is not None and (tick + 1) % report == 0:
-            progress((tick + 1) * base, n_ticks * base)
+            sample(n_ticks)
+    except BaseException as exc:  # where it stopped, for the partial result
+        exc.tick = tick
+        raise
+    return n_ticks

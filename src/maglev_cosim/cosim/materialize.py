@@ -21,11 +21,16 @@ def materialize(source: System | str | Path, dest: Path,
                 parameters: dict[str, object] | None = None,
                 step_sizes: dict[str, float] | None = None, base_step: float | None = None,
                 replace: dict[str, str | Path] | None = None,
-                parameter_set_name: str | None = None) -> Path:
+                parameter_set_name: str | None = None,
+                rename: dict[str, dict[str, str]] | None = None) -> Path:
     """Write an SSP folder that is `source` with overrides applied, for engines that only
     read files: parameter values ("Component.variable") go into each component's .ssv,
     step sizes into its osp:StepSizeHint, replacements into its source, the base step
-    into the osp:FixedStepAlgorithm.  Returns the folder.
+    into the osp:FixedStepAlgorithm.  `rename` ({component: {system name: FMU name}})
+    writes a replacement's own names into the system: its connectors and the
+    connections' ends are renamed, its parameters too, and what the FMU lacks (bindings,
+    unconnected connectors) is left out, so a plain SSP tool runs it.  Returns the
+    folder.
 
     What the engines do not read is written out: every parameter value in the unit its
     FMU declares (no unit attribute), and each connection's unit conversions and
@@ -38,11 +43,14 @@ def materialize(source: System | str | Path, dest: Path,
     (dest / "resources").mkdir(parents=True, exist_ok=True)
     top = copy.deepcopy(system.document.getroot())
     fmus: dict[str, Fmu] = {}
+    rename = {k: dict(v) for k, v in (rename or {}).items()}
     for name, comp in system.components.items():
         try:
             fmus[name] = Fmu(Path((replace or {}).get(name, comp.source)))
         except FmuError as exc:
             raise SspError(f"component {name}: {exc}") from None
+        if name in rename:
+            fmus[name].use_names({k: v for k, v in rename[name].items() if k != v})
     params: dict[str, dict[str, object]] = {
         n: parameters_in_fmu_units(c, fmus[n], system.units)
         for n, c in system.components.items()}
@@ -51,11 +59,16 @@ def materialize(source: System | str | Path, dest: Path,
         if comp not in params:
             raise SspError(f"override {key}: no component {comp!r}")
         params[comp][var] = value
+    for name, names in rename.items():  # the FMU's own names; what it lacks is left out
+        params[name] = {names.get(k, k): v for k, v in params[name].items()
+                        if k in fmus[name].variables}
     set_name = parameter_set_name or top.get("name") or "parameters"
     sys_binds = top.find("ssd:System/ssd:ParameterBindings", NS)
     if sys_binds is not None:  # their values are in the components' sets below
         top.find("ssd:System", NS).remove(sys_binds)
     _write_connections(system, top, fmus)
+    if rename:
+        _rename(system, top, fmus, rename)
     for el in top.find("ssd:System/ssd:Elements", NS):
         name = el.get("name")
         comp = system.components[name]
@@ -71,7 +84,7 @@ def materialize(source: System | str | Path, dest: Path,
             pe = ET.SubElement(ps, q("ssv:Parameters"))
             for var, value in params[name].items():
                 p = ET.SubElement(pe, q("ssv:Parameter"), name=var)
-                typ = comp.parameter_types.get(var) or (
+                typ = comp.parameter_types.get(_system_name(rename, name, var)) or (
                     "Boolean" if isinstance(value, bool) else
                     "Real" if isinstance(value, (int, float)) else "String")
                 if typ == "Boolean":
@@ -114,7 +127,8 @@ def materialize(source: System | str | Path, dest: Path,
 def _write_connections(system: System, top: ET.Element, fmus: dict[str, Fmu]) -> None:
     """Each connection's unit conversions and transformation as one
     ssc:LinearTransformation in FMU units (see `materialize`)."""
-    maps = connection_maps(system, fmus)
+    kept = [c for c in system.connections if c.end_connector in fmus[c.end_element].variables]
+    maps = connection_maps(system, fmus, kept)
     # connectors: no unit other than their variable's (a connector without a unit has
     # its variable's), so the conversions are all in the transformation
     unit_of: dict[tuple[str, str], str | None] = {}
@@ -132,6 +146,9 @@ def _write_connections(system: System, top: ET.Element, fmus: dict[str, Fmu]) ->
     cons = top.find("ssd:System/ssd:Connections", NS)
     for el, con in zip(cons.findall("ssd:Connection", NS) if cons is not None else [],
                        system.connections, strict=True):
+        if con not in maps:  # into an input the (replacement) FMU does not have
+            cons.remove(el)
+            continue
         for lt in el.findall("ssc:LinearTransformation", NS):
             el.remove(lt)
         el.attrib.pop("suppressUnitConversion", None)
@@ -143,3 +160,34 @@ def _write_connections(system: System, top: ET.Element, fmus: dict[str, Fmu]) ->
         eu = unit_of.get((con.end_element, con.end_connector))
         if su and eu and su != eu:  # converted above already, or not to be
             el.set("suppressUnitConversion", "true")
+
+
+def _system_name(rename: dict[str, dict[str, str]], comp: str, fmu_name: str) -> str:
+    for k, v in rename.get(comp, {}).items():
+        if v == fmu_name:
+            return k
+    return fmu_name
+
+
+def _rename(system: System, top: ET.Element, fmus: dict[str, Fmu],
+            rename: dict[str, dict[str, str]]) -> None:
+    """Connectors and connection ends under the FMUs' own names; connectors an FMU lacks
+    dropped (only unconnected ones can be: the master checked the rest)."""
+    for el in top.find("ssd:System/ssd:Elements", NS):
+        name = el.get("name")
+        if name not in rename:
+            continue
+        names = rename[name]
+        conns = el.find("ssd:Connectors", NS)
+        for c in list(conns.findall("ssd:Connector", NS)) if conns is not None else []:
+            sys_name = c.get("name")
+            if sys_name not in fmus[name].variables:
+                conns.remove(c)
+            else:
+                c.set("name", names.get(sys_name, sys_name))
+    cons = top.find("ssd:System/ssd:Connections", NS)
+    for el in cons.findall("ssd:Connection", NS) if cons is not None else []:
+        for end, attr in (("startElement", "startConnector"), ("endElement", "endConnector")):
+            comp = el.get(end)
+            if comp in rename:
+                el.set(attr, rename[comp].get(el.get(attr), el.get(attr)))

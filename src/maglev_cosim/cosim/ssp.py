@@ -490,7 +490,8 @@ def check(system: System) -> None:
                 if comp.step_size is None:
                     continue
                 ratio = comp.step_size / system.base_step
-                if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-9 * ratio:
+                if not math.isfinite(ratio) or ratio < 1 - 1e-9 \
+                        or abs(ratio - round(ratio)) > 1e-9 * ratio:
                     problems.append(
                         f"component {comp.name}: step size {comp.step_size!r} s is not a whole "
                         f"multiple of the base step {system.base_step!r} s (libcosim would "

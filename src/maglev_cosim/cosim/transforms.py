@@ -215,6 +215,8 @@ def connection_map(system: System, con: Connection, fmus: Mapping[str, Fmu]) -> 
     return compose(out_to_start, start_to_end, con.linear, end_to_in)
 
 
-def connection_maps(system: System, fmus: Mapping[str, Fmu]) -> dict[Connection, Affine]:
-    """The map of every connection (see `connection_map`)."""
-    return {con: connection_map(system, con, fmus) for con in system.connections}
+def connection_maps(system: System, fmus: Mapping[str, Fmu],
+                    connections: list[Connection] | None = None) -> dict[Connection, Affine]:
+    """The map of every connection (see `connection_map`; default: all the system's)."""
+    cons = system.connections if connections is None else connections
+    return {con: connection_map(system, con, fmus) for con in cons}

@@ -49,7 +49,7 @@ from ..cosim import signals as sig
 from ..cosim.master import Simulation
 from ..errors import UserError
 from .metrics import METRICS
-from .system import PROJECT, STOP_TIME
+from .system import OPTIONAL_INPUTS, PROJECT, STOP_TIME
 
 LIBRARY = PROJECT / "scenarios"
 OUTPUT_INTERVAL = 2e-4  # s, the default output interval
@@ -345,17 +345,25 @@ class Outcome:
     metrics: dict[str, dict]  # label -> value, unit, min, max, pass
     settings: dict
     target: float  # the gap command [m]
+    complete: bool = True  # ran to its stop time
+    # a run that stopped early: {"reason", "message", "time_reached", "component"}
+    stopped: dict | None = None
+    units: dict[str, str] = field(default_factory=dict)  # of the recorded columns
 
     @property
     def passed(self) -> bool:
-        return all(m["pass"] is not False for m in self.metrics.values())
+        return self.complete and all(m["pass"] is not False for m in self.metrics.values())
 
-    def summary(self, complete: bool = True) -> dict:
-        return {"scenario": self.scenario.name, "description": self.scenario.description,
-                "complete": complete, "passed": self.passed, "settings": self.settings,
-                "metrics": self.metrics,
-                "steps": getattr(self.result, "steps", {}),
-                "wall_seconds": getattr(self.result, "wall_seconds", None)}
+    def summary(self, complete: bool | None = None) -> dict:
+        complete = self.complete if complete is None else complete
+        out = {"scenario": self.scenario.name, "description": self.scenario.description,
+               "complete": complete, "passed": self.passed and complete,
+               "settings": self.settings, "metrics": self.metrics,
+               "steps": getattr(self.result, "steps", {}),
+               "wall_seconds": getattr(self.result, "wall_seconds", None)}
+        if self.stopped is not None:
+            out["stopped"] = self.stopped
+        return out
 
 
 def matches(pattern: str, name: str) -> bool:
@@ -375,9 +383,28 @@ def record_list(scn: Scenario, sim: Simulation) -> list[str]:
         if not hits:
             raise ScenarioError(f"{scn.where()}: record[{k}] = {pattern!r} matches no variable")
         out += hits
+    if not out:  # not this vehicle: every output
+        out = sim.outputs()
     out += [f"{e.component}.{e.variable}" for e in scn.events]
     out += [s.target for s in scn.signals]
     return list(dict.fromkeys(n for n in out if n in names))
+
+
+def generic(ssp: Path, record: list[str] | None = None) -> Scenario:
+    """Any system as its SSP gives it: its default experiment's stop time, its outputs
+    (or `record` patterns), every base step."""
+    from ..cosim.ssp import read
+
+    if not Path(ssp).exists():
+        raise ScenarioError(f"{ssp} not found")
+    system = read(ssp)
+    if system.stop_time is None:
+        raise ScenarioError(f"{ssp}: the system gives no stop time (its DefaultExperiment): "
+                            "give --stop-time")
+    return Scenario(name=Path(ssp).stem, path=None, system=Path(ssp),
+                    description=f"the system {system.name} as its SSP gives it",
+                    stop_time=system.stop_time, output_interval=None,
+                    record=list(record or []))
 
 
 def run(scn: Scenario, ssp: str | Path | None = None, engine: str = "internal",
@@ -385,17 +412,30 @@ def run(scn: Scenario, ssp: str | Path | None = None, engine: str = "internal",
         step_sizes: dict[str, float] | None = None, base_step: float | None = None,
         replace: dict[str, str] | None = None, mode: str = "default",
         stop_time: float | None = None, output_interval: float | None = None,
-        progress: object = None) -> Outcome:
-    """Run a scenario in an engine and evaluate its metrics."""
+        progress: object = None, out: str | Path | None = None,
+        maps: dict | None = None, strict: bool = False) -> Outcome:
+    """Run a scenario in an engine and evaluate its metrics.  Every setting is checked
+    before anything runs, and the record must fit in memory (and, with `out`, the
+    folder its CSV goes to, on that disk).  A run that stops early (Ctrl-C, an FMU
+    failing) raises `maglev_cosim.cosim.master.RunStopped` with `.outcome`, an Outcome
+    of the rows so far (`complete` False, no metrics)."""
+    from ..cosim import settings as run_settings
     from ..cosim.engines import run_engine
+    from ..cosim.master import RunStopped
+    from ..errors import CosimError
     from .metrics import METRICS, MetricError, check_limits, compute_all
 
     system = Path(ssp) if ssp is not None else (scn.system or Path("build") / "EMSVehicle.ssp")
     if not system.exists():
         raise ScenarioError(f"{system} not found; build it first: python build_fmus.py")
     params = {**scn.parameters, **(overrides or {})}
-    sim = Simulation(system, parameters=params, step_sizes=step_sizes, base_step=base_step,
-                     replace=replace, mode=mode if engine == "internal" else "default")
+    try:
+        sim = Simulation(system, parameters=params, step_sizes=step_sizes,
+                         base_step=base_step, replace=replace,
+                         mode=mode if engine == "internal" else "default",
+                         maps=maps, strict=strict, optional_inputs=OPTIONAL_INPUTS)
+    except CosimError as exc:  # the system, an override or a replacement that cannot run
+        raise run_settings.SettingsProblems(run_settings.split_problems(str(exc))) from None
     for e in scn.events:
         why = sim.check_drive(e.component, e.variable, "event", True)
         if why:
@@ -408,10 +448,47 @@ def run(scn: Scenario, ssp: str | Path | None = None, engine: str = "internal",
     stop = scn.stop_time if stop_time is None else stop_time
     interval = scn.output_interval if output_interval is None else output_interval
     record = record_list(scn, sim)
-    result = run_engine(engine, sim.system, stop_time=stop, record=record,
-                        output_interval=interval, parameters=params, replace=replace,
-                        mode=mode, progress=progress, sim=sim, events=scn.events,
-                        signals=scn.input_signals(sim))
+    plan = run_settings.run_ticks(sim.system, sim.base_step,
+                                  {n: c.ticks for n, c in sim.comps.items()}, stop, interval)
+    run_settings.check_record(plan.rows, len(record) + 1, folder=out)
+    settings = {"system": str(system), "engine": engine,
+                "mode": mode if engine == "internal" else None,
+                "overrides": dict(overrides or {}), "parameters": params,
+                "step_sizes": sim.step_sizes, "base_step": sim.base_step,
+                "start_time": plan.start_time, "stop_time": plan.stop_time,
+                "output_interval": interval,
+                "replace": {k: str(v) for k, v in (replace or {}).items()}}
+    target = float(sim.start_value("Controller.z_cmd")) if "Controller" in sim.comps else \
+        math.nan
+    try:
+        result = run_engine(engine, sim.system, stop_time=stop, record=record,
+                            output_interval=interval, parameters=params, replace=replace,
+                            mode=mode, progress=progress, sim=sim, events=scn.events,
+                            signals=scn.input_signals(sim))
+    except RunStopped as exc:
+        metrics = {label: {"metric": spec["metric"], "value": None,
+                           "unit": METRICS[spec["metric"]].unit,
+                           "min": scn.limits.get(label, {}).get("min"),
+                           "max": scn.limits.get(label, {}).get("max"), "pass": None,
+                           "not_computed": "the run did not complete"}
+                   for label, spec in scn.metrics.items()}
+        stopped = {"reason": exc.reason, "message": str(exc),
+                   "time_reached": exc.time_reached, "component": exc.component}
+        # what ran: to the time reached, not the stop time asked for
+        ran = {**settings, "stop_time": exc.time_reached, "time_reached": exc.time_reached,
+               "stop_time_requested": plan.stop_time}
+        exc.outcome = Outcome(scn, exc.result, metrics, ran, target,
+                              complete=False, stopped=stopped)
+        raise
+    except CosimError as exc:  # an override the FMU refuses when it is set
+        text = str(exc)
+        for key in params:
+            comp, _, var = key.partition(".")
+            if text.startswith(f"component {comp}: {var} = ") and " refused: " in text:
+                why = text.partition(" refused: ")[2]
+                raise run_settings.SettingsError(f"override {key} = {params[key]!r} refused: "
+                                                 f"{why}") from None
+        raise
     specs = dict(scn.metrics)
     values, skipped = {}, {}
     for label, spec in specs.items():
@@ -428,12 +505,12 @@ def run(scn: Scenario, ssp: str | Path | None = None, engine: str = "internal",
                           "unit": METRICS[spec["metric"]].unit,
                           "min": lim.get("min"), "max": lim.get("max"), "pass": c.get("pass"),
                           **({"not_computed": skipped[label]} if label in skipped else {})}
-    settings = {"system": str(system), "engine": engine,
-                "mode": mode if engine == "internal" else None,
-                "overrides": dict(overrides or {}), "parameters": params,
-                "step_sizes": sim.step_sizes, "base_step": sim.base_step,
-                "stop_time": float(result.data["time"][-1]), "output_interval": interval,
-                "replace": {k: str(v) for k, v in (replace or {}).items()}}
-    target = float(sim.start_value("Controller.z_cmd")) if "Controller" in sim.comps else \
-        math.nan
-    return Outcome(scn, result, metrics, settings, target)
+    settings["stop_time"] = float(result.data["time"][-1])  # what ran: the last row
+    from ..cosim.transforms import variable_unit
+
+    units = {}
+    for key in record:
+        comp, _, var = key.partition(".")
+        v = sim.comps[comp].fmu.variables.get(var)
+        units[key] = (variable_unit(v) or "") if v is not None else ""
+    return Outcome(scn, result, metrics, settings, target, units=units)

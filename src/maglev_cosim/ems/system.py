@@ -66,6 +66,12 @@ CONNECTIONS: tuple[tuple[str, str, str, str], ...] = tuple(
     + [("Plant", f"i_meas[{n}]", "Controller", f"i[{n}]") for n in range(1, 5)]
 )
 
+# Connected inputs a replacement block may lack: the supervisor's current measurements
+# (a controller from another tool that has no supervisor needs only the gaps)
+OPTIONAL_INPUTS: dict[str, tuple[str, ...]] = {
+    "Controller": tuple(f"i[{n}]" for n in range(1, 5)),
+}
+
 # Facts of the plant that another block keeps its own model of, by design: the
 # controller's transform uses the geometry it was designed for, and its reference
 # limit is its own.  Changing the left one leaves the right one where it is (the

@@ -401,7 +401,8 @@ class Plant:
             else:  # the sensors sample inside the step: integrate up to each sample
                 now, end = t, t + dt
                 while True:
-                    ts = min(self.gap_sensors.next_time(), self.i_sensors.next_time())
+                    ts = min(b.next_time() for b in (self.gap_sensors, self.i_sensors)
+                             if not b.ideal)
                     if ts > end + 1e-9 * dt:
                         break
                     if ts > now:
