@@ -166,3 +166,19 @@ def test_the_simulink_style_controller_runs_the_lift_like_the_python_one(
         c = _gaps(tmp_path / engine / "lift.csv")
         assert max(abs(x - y) for k in c if k in a for x, y in zip(a[k], c[k], strict=True)) \
             < 20e-6
+
+
+def test_plot_draws_any_recorded_variable_and_record_adds_columns(system_ssp, tmp_path,
+                                                                  capsys):
+    from maglev_cosim.ems import cli
+
+    rc = cli.main(["run", "lift", "--ssp", str(system_ssp), "--out", str(tmp_path), "--quiet",
+                   "--no-plot", "--stop-time", "0.01", "--record", "Plant.F[*]"])
+    assert rc == 0, capsys.readouterr().err
+    header = (tmp_path / "lift.csv").read_text().splitlines()[0].split(",")
+    assert {f"Plant.F[{n}]" for n in range(1, 5)} <= set(header)
+    rc = cli.main(["plot", str(tmp_path / "lift.csv"), "Plant.F[*]", "Plant.gap[1]",
+                   "--out", str(tmp_path / "f.png")])
+    assert rc == 0 and (tmp_path / "f.png").stat().st_size > 10_000
+    rc = cli.main(["plot", str(tmp_path / "lift.csv"), "Nothing.*"])
+    assert rc == 2 and "no column matches" in capsys.readouterr().err

@@ -377,15 +377,18 @@ def test_resume_after_sigint_completes_without_rerunning(system_ssp, scenario_fi
     argv = [sys.executable, "-m", "maglev_cosim.ems.sweep", str(scenario_file), "--ssp",
             str(system_ssp), "--out", str(out), *GRID, "--stop-time", "0.1",
             "--workers", "2", "--batch", "1", "--no-plot"]
-    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # in a session of its own, so that SIGINT goes to its process group as Ctrl-C in a
+    # terminal does: the sweep and its worker processes
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
     deadline = time.monotonic() + 120
     while _rows_now(out / "runs.csv") < 3 and time.monotonic() < deadline \
             and proc.poll() is None:
         time.sleep(0.1)
-    proc.send_signal(signal.SIGINT)
+    os.killpg(proc.pid, signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
-    assert "--resume" in err
+    assert "--resume" in err and "Traceback" not in err
     first = {r["run"]: r for r in sweep.read_runs(out / "runs.csv")}
     assert 3 <= len(first) < 12
     again = subprocess.run([*argv, "--resume"], capture_output=True, text=True, timeout=180)

@@ -1,7 +1,7 @@
 """The application: the EMS vehicle as a co-simulation system, and what users run.
 
 May import everything: ``maglev_cosim.model``, ``.fmi``, ``.cosim``, numpy, scipy,
-matplotlib.
+matplotlib, dask.distributed (sweeps), python-control (checks only).
 
 - ``system``: the system's blocks, FMU sources, wiring, rates, parameter sets and
   the plant facts a block keeps its own model of;
@@ -14,5 +14,8 @@ matplotlib.
 - ``metrics``: what a run measured, from its recorded columns, and limit checks;
 - ``lift``: the columns every run records and the summary of a lift;
 - ``plots``: Figure 6 and plots of any column;
+- ``design_report``: ``maglev-cosim design``, exact sampled-data margins and gains.ssv;
+- ``swap``: ``check``, ``swap`` and ``plot``, MAT files;
+- ``sweep``: ``maglev-cosim sweep`` on Dask;
 - ``cli``: ``maglev-cosim``.
 """

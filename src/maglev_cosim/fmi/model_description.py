@@ -83,6 +83,11 @@ def build(block: BlockInterface, guid: str, generation_tool: str) -> Element:
                 typ["min"] = _num(v.min)
             if v.max is not None:
                 typ["max"] = _num(v.max)
+        elif v.type == "Integer":
+            if v.min is not None:
+                typ["min"] = str(int(v.min))
+            if v.max is not None:
+                typ["max"] = str(int(v.max))
         SubElement(sv, v.type, typ)
     ms = SubElement(root, "ModelStructure")
     outs = SubElement(ms, "Outputs")
