@@ -1,10 +1,13 @@
 """What a scenario's events and signals cost: the same run with and without them.
 
 Runs the lift for --stop seconds on the internal master, interleaved, --repeat times:
-(a) as it is, (b) with a busy scenario on top: a sine on each of the four rail
-inputs, a noise signal on F_ext and a table on T_alpha (all set at every plant
-step, 20 kHz), and 50 events on a tunable controller gain.  The inputs are tiny, so
-the physics is the same run; the difference is the scenario machinery.  Prints the
+(a) as it is, (b) with a busy scenario on top: a noise signal on F_ext, a sine on
+T_alpha and a table on T_beta (set at every plant step, 20 kHz), sines on the
+controller's roll and pitch commands (5 kHz), and 50 events on a tunable controller
+gain.  The inputs are tiny, so the physics is the same run; the difference is the
+scenario machinery.  (Rail signals are left out on purpose: a moving rail under a
+vehicle resting on its skids makes the plant re-solve its contacts every step, which
+is physics, not scenario overhead.)  Prints the
 medians of the loop time per simulated second and their ratio (target: under 5 %).
 
   python benchmarks/bench_scenarios.py [--repeat 5] [--stop 1.5]
@@ -27,10 +30,11 @@ from maglev_cosim.ems.lift import LIFT_RECORD  # noqa: E402
 
 
 def busy(stop: float) -> tuple[list, list]:
-    signals = [InputSignal("Plant", f"rail[{n}]", Sine(1e-9, 3.0 + n)) for n in range(1, 5)]
-    signals.append(InputSignal("Plant", "F_ext", Noise(1e-6, 200.0, 5e-5, seed=1)))
-    signals.append(InputSignal("Plant", "T_alpha",
-                               Table([0.0, stop / 2, stop], [0.0, 1e-6, 0.0])))
+    signals = [InputSignal("Plant", "F_ext", Noise(1e-6, 200.0, 5e-5, seed=1)),
+               InputSignal("Plant", "T_alpha", Sine(1e-6, 3.0)),
+               InputSignal("Plant", "T_beta", Table([0.0, stop / 2, stop], [0.0, 1e-6, 0.0])),
+               InputSignal("Controller", "alpha_cmd", Sine(1e-12, 2.0)),
+               InputSignal("Controller", "beta_cmd", Sine(1e-12, 5.0))]
     kp = 0.0  # filled in by the caller from the SSP's value
     events = [Event(stop * k / 50, "Controller", "Kp_z", kp) for k in range(50)]
     return events, signals
@@ -59,7 +63,7 @@ def main() -> int:
     a, b = statistics.median(plain), statistics.median(driven)
     print(f"\nlift, {args.stop} s simulated, {args.repeat} interleaved runs each, medians")
     print(f"  without events and signals   {a:.3f} s per simulated s")
-    print(f"  6 signals at 20 kHz, 50 events {b:.3f} s per simulated s")
+    print(f"  5 signals, 50 events          {b:.3f} s per simulated s")
     print(f"  overhead                      {100 * (b / a - 1):+.1f} %  (target < 5 %)")
     return 0
 

@@ -489,11 +489,10 @@ class Simulation:
             for p in comps:  # outputs after initialization ...
                 p.fetch()
                 p.fetch_recorded()
-            for p in comps:  # ... and the inputs as propagated during it
-                p.push(None)
-            for p in comps:  # events and signals at the start
-                if p.drive is not None:
+            for p in comps:  # events and signals at the start, then the inputs as
+                if p.drive is not None:  # propagated during initialization, in one call
                     p.drive.apply(0, t0)
+                p.push(None)
             sample(0)
             start = _time.perf_counter()
             if self.mode == "ecos":
@@ -567,9 +566,9 @@ def _run_default(comps: list[Port], due_at: Callable[[int], list[Port]],
                     if (-tick) % every < p.ticks:  # shown at a record tick before the next
                         p.fetch_recorded()
                 for p in due:
-                    p.push(tick if only_finishing else None)
-                    if p.drive is not None:
+                    if p.drive is not None:  # its signals go with the connected inputs
                         p.drive.apply(tick, t)
+                    p.push(tick if only_finishing else None)
                 if tick % every == 0:
                     sample(tick)
             for p in due:
@@ -623,9 +622,9 @@ def _run_ecos(comps: list[Port], due_at: Callable[[int], list[Port]],
                 if (-nxt) % every < p.ticks:
                     p.fetch_recorded()
             for p in due_at(nxt):  # transferred after every base step
-                p.push(None)
                 if p.drive is not None and nxt < n_ticks:
                     p.drive.apply(nxt, t0 + nxt * base)
+                p.push(None)
             if nxt % every == 0:
                 sample(nxt)
             tick = nxt

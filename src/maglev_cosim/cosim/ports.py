@@ -141,8 +141,16 @@ class Drive:
         self.next = 0
         self.sig = [s for _, s in signals]
         self.sig_names = [v for v, _ in signals]
-        self.sig_vr = (c_uint * len(signals))(*[fmu.var(v).valueReference for v, _ in signals])
-        self.sig_val = (c_double * len(signals))()
+        # the signals' inputs join the port's connected inputs: one fmi2SetReal a step
+        # sets both (apply writes the values, push sends them)
+        first = len(port.ri)
+        port.ri = port.ri + self.sig_names
+        port.ri_vr = (c_uint * len(port.ri))(*list(port.ri_vr),
+                                              *[fmu.var(v).valueReference
+                                                for v in self.sig_names])
+        old_val = list(port.ri_val)
+        port.ri_val = (c_double * len(port.ri))(*old_val, *([0.0] * len(self.sig)))
+        self.sig_slots = list(range(first, len(port.ri)))
         # a driven variable that is recorded shows the value just set, without a get
         self.sig_rec = [port.buffer_of(v) for v in self.sig_names]
 
@@ -167,14 +175,10 @@ class Drive:
                 p.on_error(p.name, f"setting {var} = {value!r} (event at t = {t!r})", st)
             self._show(var, value if typ == "Real" else int(value))
         if self.sig:
-            val = self.sig_val
+            val, slots = p.ri_val, self.sig_slots
             for k, s in enumerate(self.sig):
-                val[k] = s.value(t)
+                x = s.value(t)
+                val[slots[k]] = x
                 rec = self.sig_rec[k]
-                if rec is not None:
-                    rec[0][rec[1]] = val[k]
-            p.calls += 1
-            st = p.set_real(p.c, self.sig_vr, len(self.sig), val)
-            if st > _FMI_WARNING:
-                p.on_error(p.name, f"setting the signals {', '.join(self.sig_names)} at "
-                           f"t = {t!r}", st)
+                if rec is not None and rec[0] is not val:
+                    rec[0][rec[1]] = x

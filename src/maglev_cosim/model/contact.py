@@ -160,10 +160,16 @@ class Stops:
         on = dict(active)  # point -> side
         if len(on) >= 3:
             # fully supported: the pose from the stop heights.  On a warped track four
-            # heights disagree: the body rests on the three that keep the fourth clear.
-            for rows in _supports(sorted(on.items())):
+            # heights disagree: the body rests on the three that keep the fourth clear
+            # (a stop the chosen three would push it through is a support to try too)
+            pool = dict(on)
+            for n in range(4):
+                for side in (1, -1):
+                    if n not in pool and abs(self.phi(q, n, side)) < 1e-6:
+                        pool[n] = side
+            for rows in _supports(sorted(pool.items())):
                 q3 = self._pose(rows)
-                if q3 is not None and all(self.phi(q3, n, s) <= TOL_POS for n, s in on.items()):
+                if q3 is not None and self._clear(q3):
                     return q3, [0.0, 0.0, 0.0]
         inv = self.compliance_inv(active)
         for vec, err in ((q, [self.phi(q, n, s) for n, s in active]),
@@ -174,6 +180,10 @@ class Stops:
                 for c in range(3):
                     vec[c] -= s * xi * mg[c]
         return q, qd
+
+    def _clear(self, q: list[float]) -> bool:
+        """No stop point beyond any stop."""
+        return all(self.phi(q, n, s) <= TOL_POS for n in range(4) for s in (1, -1))
 
     def _pose(self, rows: list[tuple[int, int]]) -> list[float] | None:
         """The pose with the points of `rows` (three, or four consistent ones) exactly on
