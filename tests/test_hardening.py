@@ -71,13 +71,15 @@ def test_a_step_longer_than_the_run_is_refused_at_once(system_ssp, tmp_path, cap
 @pytest.mark.slow
 def test_a_step_longer_than_the_run_stays_small(system_ssp, tmp_path):
     code = textwrap.dedent(f"""
-        import resource, sys, time
+        import sys, time
         from maglev_cosim.ems import cli
         t = time.perf_counter()
         rc = cli.main(["run", "lift", "--quiet", "--no-plot", "--step", "Controller=1e300",
                        "--stop-time", "0.01", "--ssp", {str(system_ssp)!r}, "--out", "o"])
-        print(rc, time.perf_counter() - t,
-              resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)
+        # VmHWM: this process's own peak (ru_maxrss keeps the forking parent's across exec)
+        peak = next(int(line.split()[1]) for line in open("/proc/self/status")
+                    if line.startswith("VmHWM"))
+        print(rc, time.perf_counter() - t, peak * 1024)
     """)
     proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
                           text=True, timeout=60)
