@@ -15,6 +15,7 @@ def lift():
     return {k: np.asarray(v) for k, v in r.items()}
 
 
+@pytest.mark.slow
 def test_lift_from_11_to_5_mm(lift):
     t, z = lift["time"], lift["Plant.z"]
     assert z[0] == P["gap_land"]
@@ -28,6 +29,7 @@ def test_lift_from_11_to_5_mm(lift):
     assert (lift["Plant.z"] > P["gap_min"]).all()  # catcher never touched
 
 
+@pytest.mark.slow
 def test_lift_looks_like_the_reference_run(lift):
     t, z = lift["time"], lift["Plant.z"]
     outside = np.nonzero(np.abs(z - 5e-3) > 0.12e-3)[0]
@@ -42,6 +44,7 @@ def test_lift_looks_like_the_reference_run(lift):
     assert (np.diff(lift["Controller.z_ref"]) <= 1e-15).all()
 
 
+@pytest.mark.slow
 def test_off_centre_load_is_levelled_by_unequal_currents():
     y_cg = 0.03
     r = simulate(1.5, parameters={"Plant": {"y_cg": y_cg}}, record_every=100)
@@ -52,6 +55,7 @@ def test_off_centre_load_is_levelled_by_unequal_currents():
     assert i[0] + i[2] > i[1] + i[3] + 0.1
 
 
+@pytest.mark.slow
 def test_heavier_vehicle_with_redesigned_controller_still_lifts():
     heavy = {**P, "M": 260.0}
     ctrl = design.gains_to_parameters(design.design_controller(heavy, params.CURRENT_LOOP))
@@ -64,6 +68,7 @@ def test_heavier_vehicle_with_redesigned_controller_still_lifts():
                                                 rel=1e-3)
 
 
+@pytest.mark.slow
 def test_slower_position_loop_schedule():
     """At 2 kHz (the slowest sensible rate) the redesigned loop still lifts and settles,
     with an overshoot under 10 % of the travel."""

@@ -52,6 +52,7 @@ def two_dof():
     return lift(1)
 
 
+@pytest.mark.slow
 def test_the_papers_lift_is_unchanged_by_the_supervisor(paper):
     alone = simulate(1.5, parameters={"Controller": {"supervisor": 0}}, record_every=4)
     for key in alone:
@@ -62,6 +63,7 @@ def test_the_papers_lift_is_unchanged_by_the_supervisor(paper):
     assert set(np.unique(paper["Controller.mode"])) == {PARKED, LIFTING, LEVITATING}
 
 
+@pytest.mark.slow
 def test_two_degree_of_freedom_lift_tracks_its_reference(two_dof):
     liftoff, err, overshoot, settle, peak = tracking(two_dof)
     assert err <= 0.2e-3  # the paper's controller: 2.18 mm
@@ -73,6 +75,7 @@ def test_two_degree_of_freedom_lift_tracks_its_reference(two_dof):
         magnet.equilibrium_current(P, 5e-3), rel=1e-3)
 
 
+@pytest.mark.slow
 def test_two_degree_of_freedom_with_a_heavier_vehicle_than_its_model():
     r = lift(1, plant={"M": 250.0})  # the feedforward still for 200 kg
     _, err, overshoot, settle, _ = tracking(r)

@@ -56,6 +56,7 @@ def max_gap_difference(a, b):
     return max(np.abs(a[g][ia] - b[g][ib]).max() for g in scenarios.GAPS)
 
 
+@pytest.mark.slow
 def test_internal_lift_meets_the_reference(runs):
     r = runs[("internal", "default")]
     m = scenarios.lift_metrics(r.data, 5e-3)
@@ -72,6 +73,7 @@ def test_internal_lift_meets_the_reference(runs):
     assert r.steps == EXPECTED_STEPS
 
 
+@pytest.mark.slow
 def test_internal_agrees_with_the_plain_closed_loop(runs):
     r = runs[("internal", "default")]
     plain = simulate(1.5, record_every=4)
@@ -255,6 +257,7 @@ def test_progress_is_reported(system_ssp):
     assert len(seen) == 20 and seen[-1] == pytest.approx((0.02, 0.02))
 
 
+@pytest.mark.slow
 def test_component_order_in_the_ssp_does_not_matter(system_ssp, ssp_folder):
     import re
 

@@ -117,6 +117,7 @@ def test_lift_and_sample_ratio():
         dr.samples_per_period(1.2e-4, 5e-5)
 
 
+@pytest.mark.slow
 def test_written_files_hold_the_computed_numbers(report, written):
     out, paths = written
     names = {p.name for p in paths}

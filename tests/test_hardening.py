@@ -123,6 +123,7 @@ def test_the_memory_estimate_is_against_the_physical_memory(monkeypatch):
     assert settings.memory_size() == pages
 
 
+@pytest.mark.slow
 def test_a_long_run_grows_its_record_as_it_goes(system_ssp, monkeypatch):
     """A run of 2e8 record rows (4.8 GB if allocated up front) holds only what it recorded:
     interrupted after 2000 steps, it has used a few megabytes."""
