@@ -32,3 +32,11 @@ def ssp_folder(system_ssp, tmp_path) -> Path:
     with zipfile.ZipFile(system_ssp) as z:
         z.extractall(folder)
     return folder
+
+
+@pytest.fixture()
+def python_loop(monkeypatch) -> None:
+    """Runs step in the master's Python loop (tests that patch its Port calls)."""
+    from maglev_cosim.cosim import compiled
+
+    monkeypatch.setattr(compiled, "available", lambda: "the Python loop in this test")

@@ -124,7 +124,7 @@ def test_the_memory_estimate_is_against_the_physical_memory(monkeypatch):
 
 
 @pytest.mark.slow
-def test_a_long_run_grows_its_record_as_it_goes(system_ssp, monkeypatch):
+def test_a_long_run_grows_its_record_as_it_goes(system_ssp, monkeypatch, python_loop):
     """A run of 2e8 record rows (4.8 GB if allocated up front) holds only what it recorded:
     interrupted after 2000 steps, it has used a few megabytes."""
     real, calls = ports.Port.step, [0]
@@ -429,7 +429,7 @@ def test_ctrl_c_writes_the_rows_so_far(system_ssp, tmp_path):
     assert summary["settings"]["stop_time_requested"] == pytest.approx(3.0)
 
 
-def test_sigint_stops_the_run_at_the_next_base_step(system_ssp, monkeypatch):
+def test_sigint_stops_the_run_at_the_next_base_step(system_ssp, monkeypatch, python_loop):
     """In process: the master's handler turns SIGINT into a stop, frees the FMUs and keeps
     the rows; the previous handler is back afterwards."""
     real, calls = ports.Port.step, [0]
@@ -454,7 +454,8 @@ def test_sigint_stops_the_run_at_the_next_base_step(system_ssp, monkeypatch):
     assert sim.run(stop_time=0.002, record=["Plant.z"])["time"][-1] == pytest.approx(0.002)
 
 
-def test_ctrl_c_in_process_exits_130_with_the_rows(system_ssp, tmp_path, capsys, monkeypatch):
+def test_ctrl_c_in_process_exits_130_with_the_rows(system_ssp, tmp_path, capsys, monkeypatch,
+                                                   python_loop):
     real, calls = ports.Port.step, [0]
 
     def step(self, t, dt):

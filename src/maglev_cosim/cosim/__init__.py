@@ -10,7 +10,8 @@ libcosimpy and ecospy), ``maglev_cosim.errors`` and its own modules.  Never
 - ``settings``: the one validator of run settings (steps, stop time, intervals);
 - ``checks``: does an FMU fit a component's connectors and bindings;
 - ``ports``: the stepping loop's prepared FMI calls and buffers;
-- ``master``: `Simulation`, one stepping function per transfer rule;
+- ``master``: `Simulation`, one stepping function per transfer rule (the reference);
+- ``compiled``: the same stepping in C (``native/loop.c``, compiled on first use);
 - ``result``: recorded data and CSV;
 - ``signals``: input signals and time events a run applies;
 - ``engines``, ``third_party``: the same run in libcosim or ecos, and the package

@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..errors import CosimError, FmuError, SettingsError
-from . import settings, ssp
+from . import compiled, settings, ssp
 from .checks import check_ports
 from .fmu import STATUS, Fmu, Instance
 from .ports import Drive, Port, instrument
@@ -51,6 +51,7 @@ from .result import Recorder, Result
 from .signals import Event, InputSignal
 
 MODES = ("default", "libcosim", "ecos")
+LOOPS = ("auto", "compiled", "python")
 # a phase table (which components are due at each tick of the lcm of their steps) is
 # kept only while it is small; beyond, the due components are computed every tick
 _MAX_PHASES = 4096
@@ -286,13 +287,15 @@ class Simulation:
     def run(self, stop_time: float | None = None, record: Iterable[str] | None = None,
             output_interval: float | None = None, progress: Progress | None = None,
             time_calls: bool = False, events: Iterable[Event] = (),
-            signals: Iterable[InputSignal] = ()) -> Result:
+            signals: Iterable[InputSignal] = (), loop: str = "auto") -> Result:
         """Run from the start time to `stop_time`; record `record` ("Component.variable",
         default: every output) every `output_interval` (default: the base step).
         `events` set a variable from the first step of its component at or after their
         time; `signals` drive unconnected inputs at every step start of their component.
         `time_calls` measures the time spent inside each FMI function (for benchmarks;
-        it adds a little overhead of its own).
+        it adds a little overhead of its own).  `loop`: "compiled" steps in C
+        (`compiled`), "python" in the reference loop here, "auto" compiled where a C
+        compiler is found; both give the same calls and the same record.
 
         The last row is always the stop time, also when the run is not a whole number
         of output intervals.  A record that would not fit in memory is refused before
@@ -301,6 +304,11 @@ class Simulation:
         base step and raises `RunInterrupted` (a second one interrupts at once); an FMU
         failing mid-run raises `RunFailed`; both free the FMUs and carry the rows
         recorded until then in `.result`."""
+        if loop not in LOOPS:
+            raise SettingsError(f"loop {loop!r} unknown (one of {', '.join(LOOPS)})")
+        if loop == "compiled" and compiled.available() is not None:
+            raise SettingsError(f"the compiled loop cannot run: {compiled.available()}")
+        use_c = loop == "compiled" or (loop == "auto" and compiled.available() is None)
         plan = settings.run_ticks(self.system, self.base_step,
                                   {n: c.ticks for n, c in self.comps.items()},
                                   stop_time, output_interval)
@@ -337,7 +345,7 @@ class Simulation:
             for p in ports.values():
                 p.on_error = on_error
             timers = instrument(ports) if time_calls else None
-            result = self._loop(ports, names, plan, progress, stop, failed)
+            result = self._loop(ports, names, plan, progress, stop, failed, use_c, timers)
             result.call_times = timers
             return result
         finally:
@@ -448,7 +456,8 @@ class Simulation:
 
     def _loop(self, ports: dict[str, Port], record: list[str], plan: settings.RunTicks,
               progress: Progress | None, stop: list[str] | None = None,
-              failed: list[str] | None = None) -> Result:
+              failed: list[str] | None = None, use_c: bool = False,
+              timers: dict | None = None) -> Result:
         """Step the plan, recording as it goes.  `stop` non-empty stops it at the next
         base step (RunInterrupted); an FMU error raises RunFailed.  Both carry the rows
         recorded so far.  `failed` collects the components that reported an error."""
@@ -479,7 +488,11 @@ class Simulation:
                     if arr._type_ is c_int}
         start = _time.perf_counter()
 
+        c_loop = None
+
         def result(complete: bool, reached: int) -> Result:
+            if c_loop is not None and timers is not None:
+                c_loop.add_call_times(timers)
             return Result(rec.structured(record, int_cols), {p.name: p.steps for p in comps},
                           _time.perf_counter() - start, sum(p.calls for p in comps),
                           complete=complete, time_reached=t0 + reached * base)
@@ -495,7 +508,11 @@ class Simulation:
                 p.push(None)
             sample(0)
             start = _time.perf_counter()
-            if self.mode == "ecos":
+            if use_c:
+                c_loop = compiled.CompiledLoop(comps, cols, t0, base, plan.n_ticks,
+                                               plan.every, self.mode, timers is not None)
+                reached = _run_compiled(c_loop, rec, plan, progress, stop)
+            elif self.mode == "ecos":
                 reached = _run_ecos(comps, due_at, plan, sample, progress, stop)
             else:
                 reached = _run_default(comps, due_at, plan, sample, progress, stop,
@@ -533,6 +550,21 @@ class Simulation:
 
 def _report_every(n_ticks: int) -> int:
     return max(1, n_ticks // 20)
+
+
+def _run_compiled(c_loop: compiled.CompiledLoop, rec: Recorder, plan: settings.RunTicks,
+                  progress: Progress | None, stop: list[str]) -> int:
+    """The stepping functions below, in C: progress reported at the same ticks."""
+    report = _report_every(plan.n_ticks)
+    next_report = [report]
+
+    def reported(tick: int) -> None:
+        if tick >= next_report[0]:
+            next_report[0] += report * ((tick - next_report[0]) // report + 1)
+            if progress is not None:
+                progress(tick * plan.base_step, plan.n_ticks * plan.base_step)
+
+    return c_loop.run(rec, stop, reported, lambda tick: next_report[0])
 
 
 def _run_default(comps: list[Port], due_at: Callable[[int], list[Port]],

@@ -26,6 +26,7 @@ class Port:
         raw = inst.raw()
         self.name, self.ticks, self.inst = name, ticks, inst
         self.c = raw.component
+        self.raw = raw  # the FMU's own functions, also when `instrument` wraps the calls
         self.do_step, self.get_real = raw.do_step, raw.get_real
         self.set_real, self.get_int = raw.set_real, raw.get_integer
         self.set_int = raw.set_integer

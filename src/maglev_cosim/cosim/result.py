@@ -90,6 +90,21 @@ class Recorder:
         self.n += 1
         return r
 
+    def free_rows(self) -> tuple[np.ndarray, int]:
+        """The free rows of the last chunk (a new chunk when it is full), to fill in
+        place and then `advance` over."""
+        if not self._free:
+            self.chunks.append(np.empty((self.chunk_rows, self.columns)))
+            self._free = self.chunk_rows
+        return self.chunks[-1][self.chunk_rows - self._free:], self._free
+
+    def advance(self, k: int) -> None:
+        """Count `k` rows of `free_rows` as filled."""
+        if not 0 <= k <= self._free:
+            raise ValueError(f"advance({k}) with {self._free} rows free")
+        self._free -= k
+        self.n += k
+
     def __len__(self) -> int:
         return self.n
 
