@@ -31,9 +31,8 @@ from pathlib import Path
 from ..cosim.engines import ENGINES
 from ..cosim.master import MODES, RunInterrupted
 from ..errors import MaglevError, UserError
-from .system import MODEL_COPIES, SYSTEM_NAME
+from .system import DEFAULT_SSP, MODEL_COPIES, NATIVE_SSP
 
-DEFAULT_SSP = Path("build") / f"{SYSTEM_NAME}.ssp"
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports it
 
 
@@ -586,10 +585,24 @@ def main(argv: list[str] | None = None) -> int:
     d.add_argument("--set", action="append", default=[], metavar="Plant.VAR=VALUE",
                    help="a vehicle or current-loop parameter (Plant.M, CurrentLoop.Kp, ...)")
     d.add_argument("--ts", type=float, default=None, help="controller sample period [s]")
+    for p in sub.choices.values():  # every command that runs a system
+        if any("--ssp" in a.option_strings for a in p._actions):
+            p.add_argument("--native", action="store_true",
+                           help=f"the native twins: --ssp {NATIVE_SSP} (see README)")
     try:
         args = ap.parse_args(argv)
     except SystemExit as exc:  # --help, or a usage error (said in one line)
         return exc.code if isinstance(exc.code, int) else 2
+    if getattr(args, "native", False):
+        if args.ssp is not None:
+            print(f"maglev-cosim: --native and --ssp {args.ssp}: give one of them (--native "
+                  f"is --ssp {NATIVE_SSP})", file=sys.stderr)
+            return 2
+        if not NATIVE_SSP.is_file():
+            print(f"maglev-cosim: --native: {NATIVE_SSP} not found (python build_fmus.py "
+                  "builds it; the native twins need gcc)", file=sys.stderr)
+            return 2
+        args.ssp = str(NATIVE_SSP)
     try:
         if getattr(args, "func", None) is not None:  # check, swap, plot, sweep
             return args.func(args)

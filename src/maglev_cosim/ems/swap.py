@@ -25,9 +25,7 @@ from ..cosim.master import Simulation
 from ..cosim.ssp import read
 from ..cosim.transforms import variable_unit
 from ..errors import FmuError, MaglevError, UserError
-from .system import OPTIONAL_INPUTS
-
-DEFAULT_SSP = Path("build") / "EMSVehicle.ssp"
+from .system import DEFAULT_SSP, OPTIONAL_INPUTS
 
 
 def parse_map(items: list[str]) -> dict[str, str] | str | None:
@@ -226,7 +224,8 @@ def plot(args: argparse.Namespace) -> int:
 
 
 def check(args: argparse.Namespace) -> int:
-    lines, ok = check_report(Path(args.fmu), args.as_, Path(args.ssp), parse_map(args.map))
+    lines, ok = check_report(Path(args.fmu), args.as_, Path(args.ssp or DEFAULT_SSP),
+                             parse_map(args.map))
     print("\n".join(lines))
     return 0 if ok else 1
 
@@ -238,8 +237,8 @@ def swap(args: argparse.Namespace) -> int:
     if not Path(fmu).is_file():
         raise UserError(f"{args.replacement}: no FMU file {fmu!r}")
     try:
-        lines = write_swapped(Path(args.ssp), comp, Path(fmu), parse_map(args.map),
-                              Path(args.write), args.strict)
+        lines = write_swapped(Path(args.ssp or DEFAULT_SSP), comp, Path(fmu),
+                              parse_map(args.map), Path(args.write), args.strict)
     except MaglevError:
         raise
     print("\n".join(lines))
@@ -250,12 +249,12 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     c = sub.add_parser("check", help="the interface report of an FMU before a swap")
     c.add_argument("fmu")
     c.add_argument("--as", dest="as_", required=True, metavar="COMPONENT")
-    c.add_argument("--ssp", default=str(DEFAULT_SSP))
+    c.add_argument("--ssp", default=None, help=f"system (default {DEFAULT_SSP})")
     c.add_argument("--map", nargs="+", default=[], metavar="auto|FILE|NAME=FMUNAME")
     c.set_defaults(func=check)
     s = sub.add_parser("swap", help="write the system with another FMU in a component")
     s.add_argument("replacement", metavar="COMPONENT=FILE.fmu")
-    s.add_argument("--ssp", default=str(DEFAULT_SSP))
+    s.add_argument("--ssp", default=None, help=f"system (default {DEFAULT_SSP})")
     s.add_argument("--map", nargs="+", default=[], metavar="auto|FILE|NAME=FMUNAME")
     s.add_argument("--write", required=True, help="the new .ssp (or folder)")
     s.add_argument("--strict", action="store_true",

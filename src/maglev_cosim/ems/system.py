@@ -17,6 +17,10 @@ from ..model.declaration import BlockInterface
 from ..model.plant_interface import PLANT
 
 SYSTEM_NAME = "EMSVehicle"
+# what build_fmus.py writes (relative to the working folder, as the CLI takes them): the
+# system with the Python FMUs, and with their native twins (build/native/*.fmu)
+DEFAULT_SSP = Path("build") / f"{SYSTEM_NAME}.ssp"
+NATIVE_SSP = Path("build") / f"{SYSTEM_NAME}-native.ssp"
 # the project's top folder (fmus/, ssp/, build/), for a checkout or an editable install
 PROJECT = Path(__file__).resolve().parents[3]
 
