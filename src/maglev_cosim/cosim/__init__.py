@@ -1,8 +1,8 @@
 """A generic multi-rate co-simulation master for SSP systems of FMI 2.0 FMUs.
 
 May import: the standard library, numpy, FMPy (and, in their child processes,
-libcosimpy and ecospy), ``maglev_cosim.errors`` and its own modules.  Never
-``maglev_cosim.model``, ``.fmi`` or ``.ems``: it knows no vehicle (a test checks).
+libcosimpy and ecospy), ``maglev_cosim.errors``, ``maglev_cosim.archive`` and its own
+modules.  Never ``maglev_cosim.model``, ``.fmi`` or ``.ems``: it knows no vehicle (a test checks).
 
 - ``fmu``: FMU instances on FMPy, addressed by name, one error path (FmuError);
 - ``ssp``: reading and checking SSP 1.0 systems, and the XML helpers to write one;

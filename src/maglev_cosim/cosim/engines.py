@@ -95,8 +95,7 @@ def export_package(sim: Simulation, dest: Path, name: str, stop_time: float | No
     there are events or signals, `dest/name.json` in libcosim's scenario format (signals
     as events at their component's step rate).  With `folder`, the unpacked system is
     also left there.  Returns the two paths."""
-    import zipfile
-
+    from ..archive import folder_entries, write_zip
     from . import libcosim_scenario
 
     plan = settings.run_ticks(sim.system, sim.base_step,
@@ -108,11 +107,8 @@ def export_package(sim: Simulation, dest: Path, name: str, stop_time: float | No
         materialize(sim.system, unpacked, parameters=parameters, step_sizes=sim.step_sizes,
                     base_step=sim.base_step, replace=replace,
                     parameter_set_name=_SET_NAME, rename=renames(sim))
-        archive = dest / f"{name}.ssp"
-        with zipfile.ZipFile(archive, "w", zipfile.ZIP_DEFLATED) as z:
-            for f in sorted(unpacked.rglob("*")):
-                if f.is_file():
-                    z.write(f, f.relative_to(unpacked).as_posix())
+        # deterministic: the same export gives the same bytes
+        archive = write_zip(dest / f"{name}.ssp", folder_entries(unpacked))
     scenario = None
     if events or signals:
         steps = sim.step_sizes

@@ -385,6 +385,18 @@ def export(args: argparse.Namespace) -> int:
         why = sim.check_drive(e.component, e.variable, "event", True)
         if why:
             raise UserError(f"{scn.where()}: {why}")
+    if args.host == "omsimulator":
+        from . import omsimulator
+
+        ssp_path, notes = omsimulator.export(sim, dest, scn.name, scn.stop_time, overrides,
+                                             scn.events, scn.input_signals(sim),
+                                             scn.description)
+        for note in notes:
+            print(f"note: {note}")
+        print(f"wrote {ssp_path}")
+        print(f"run it in OMSimulator: OMSimulator --stopTime={scn.stop_time:g} "
+              f"--resultFile={scn.name}.csv {ssp_path}")
+        return 0
     ssp_path, scenario = export_package(sim, dest, scn.name, scn.stop_time, overrides, {},
                                         scn.events, scn.input_signals(sim), scn.description)
     print(f"wrote {ssp_path}")
@@ -561,6 +573,9 @@ def main(argv: list[str] | None = None) -> int:
     e.add_argument("dir", help="output folder: NAME.ssp and NAME.json")
     e.add_argument("--ssp", default=None, help=f"system (default {DEFAULT_SSP})")
     e.add_argument("--set", action="append", default=[], metavar="COMP.VAR=VALUE")
+    e.add_argument("--for", dest="host", choices=("libcosim", "omsimulator"),
+                   default="libcosim", help="the host the package is for (omsimulator: "
+                   "its own master annotation, no component annotations; no events)")
     c = sub.add_parser("compare", help="the scenario library with each controller structure")
     c.add_argument("--controller", nargs="+", default=["paper", "2dof"],
                    help="structures to compare (paper, 2dof)")
