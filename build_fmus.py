@@ -2,7 +2,9 @@
 
 Writes build/Plant.fmu, build/Controller.fmu, build/CurrentLoop.fmu and
 build/EMSVehicle.ssp (ssp/SystemStructure.ssd at the root, the FMUs and the
-ssp/resources/*.ssv parameter sets under resources/).
+ssp/resources/*.ssv parameter sets under resources/); and the native twins
+build/native/<Block>.fmu (compiled from the C models) packed the same way into
+build/EMSVehicle-native.ssp.
 
   python build_fmus.py                    # build all
   python build_fmus.py --regenerate-ssp   # rewrite ssp/ from the declarations first
@@ -20,7 +22,7 @@ sys.path.insert(0, str(ROOT / "src"))  # works from a plain checkout too
 
 from maglev_cosim.cosim import ssp  # noqa: E402
 from maglev_cosim.ems import reference, ssp_writer  # noqa: E402
-from maglev_cosim.ems.build import build_all  # noqa: E402
+from maglev_cosim.ems.build import build_all, build_native_all  # noqa: E402
 from maglev_cosim.ems.system import SYSTEM_NAME  # noqa: E402
 
 
@@ -42,6 +44,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"built {path}")
     archive = ssp_writer.pack(ROOT / "ssp", args.out, args.out / f"{SYSTEM_NAME}.ssp")
     ssp.read(archive)  # the packed system must read back and validate
+    print(f"packed {archive}")
+    native = args.out / "native"
+    for path in build_native_all(native, ROOT / "fmus"):
+        print(f"built {path}")
+    archive = ssp_writer.pack(ROOT / "ssp", native, args.out / f"{SYSTEM_NAME}-native.ssp")
+    ssp.read(archive)
     print(f"packed {archive}")
     return 0
 

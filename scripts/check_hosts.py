@@ -10,7 +10,8 @@ variable; a host not given is skipped (SKIP rows).
   --omsimulator PATH   OMSIMULATOR   the OMSimulator program
 
 What each must show, on the FMUs and the system `python build_fmus.py` wrote (--fmus,
-default build/):
+default build/), and with --native also on their native twins (native/ and
+EMSVehicle-native.ssp in the same folder; their rows say "native"):
 
 - fmuCheck: 0 warnings and 0 errors on each FMU (co-simulation, its own run).
 - fmusim: each FMU driven from a CSV input file gives FMPy's results to 1e-9.
@@ -67,9 +68,11 @@ def close(a: object, b: object, tol: float = TOL) -> tuple[bool, float]:
 class Table:
     def __init__(self) -> None:
         self.rows: list[tuple[str, str, str, str, str]] = []
+        self.prefix = ""  # put before every check's name (the FMUs checked)
 
     def add(self, host: str, version: str, check: str, ok: bool | None, detail: str) -> None:
         result = "SKIP" if ok is None else ("PASS" if ok else "FAIL")
+        check = self.prefix + check
         self.rows.append((host, version, check, result, detail))
         print(f"  {result:4}  {host}: {check}: {detail}", file=sys.stderr, flush=True)
 
@@ -375,33 +378,41 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--fmusim", default=os.environ.get("FMUSIM"))
     ap.add_argument("--pyfmi-python", default=os.environ.get("PYFMI_PYTHON"))
     ap.add_argument("--omsimulator", default=os.environ.get("OMSIMULATOR"))
+    ap.add_argument("--native", action="store_true",
+                    help="also check the native twins (FMUS/native/*.fmu, "
+                    "FMUS/EMSVehicle-native.ssp)")
     ap.add_argument("--stop-time", type=float, default=0.3, help="of the system runs")
     ap.add_argument("--pyfmi-child", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.pyfmi_child:
         return pyfmi_child(args.pyfmi_child)
-    fmus = Path(args.fmus).resolve()  # the hosts run in temporary folders
-    ssp = fmus / "EMSVehicle.ssp"
-    missing = [p for p in [*(fmus / f"{b}.fmu" for b in BLOCKS), ssp] if not p.exists()]
+    top = Path(args.fmus).resolve()  # the hosts run in temporary folders
+    builds = [("", top, top / "EMSVehicle.ssp")]
+    if args.native:
+        builds.append(("native ", top / "native", top / "EMSVehicle-native.ssp"))
+    missing = [p for _, fmus, ssp in builds
+               for p in [*(fmus / f"{b}.fmu" for b in BLOCKS), ssp] if not p.exists()]
     if missing:
         print(f"check_hosts: {missing[0]} not found (python build_fmus.py)", file=sys.stderr)
         return 2
     t = Table()
-    hosts = (("fmuCheck", args.fmucheck, lambda x: check_fmucheck(x, fmus, t)),
-             ("fmusim", args.fmusim, lambda x: check_fmusim(x, fmus, t)),
-             ("PyFMI", args.pyfmi_python, lambda x: check_pyfmi(x, fmus, ssp, args.stop_time, t)),
-             ("OMSimulator", args.omsimulator,
-              lambda x: check_omsimulator(x, ssp, args.stop_time, t)))
-    for name, path, check in hosts:
-        if not path:
-            t.add(name, "-", "all", None, "not given")
-            continue
-        if os.sep in path:
-            path = os.path.abspath(path)  # not resolved: a venv Python is a symlink
-        try:
-            check(path)
-        except Exception as exc:  # one host's failure does not stop the others
-            t.add(name, "?", "all", False, f"{type(exc).__name__}: {exc}"[:300])
+    for prefix, fmus, ssp in builds:
+        t.prefix = prefix
+        hosts = (("fmuCheck", args.fmucheck, check_fmucheck, (fmus, t)),
+                 ("fmusim", args.fmusim, check_fmusim, (fmus, t)),
+                 ("PyFMI", args.pyfmi_python, check_pyfmi, (fmus, ssp, args.stop_time, t)),
+                 ("OMSimulator", args.omsimulator, check_omsimulator,
+                  (ssp, args.stop_time, t)))
+        for name, path, check, rest in hosts:
+            if not path:
+                t.add(name, "-", "all", None, "not given")
+                continue
+            if os.sep in path:
+                path = os.path.abspath(path)  # not resolved: a venv Python is a symlink
+            try:
+                check(path, *rest)
+            except Exception as exc:  # one host's failure does not stop the others
+                t.add(name, "?", "all", False, f"{type(exc).__name__}: {exc}"[:300])
     t.show()
     return 1 if t.failed() else 0
 

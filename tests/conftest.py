@@ -18,6 +18,28 @@ def fmu_dir(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
+def native_dir(tmp_path_factory) -> Path:
+    """The native twins (build/native/ as build_fmus.py builds it), once per session."""
+    import shutil
+
+    from maglev_cosim.ems.build import build_native_all
+
+    if shutil.which("gcc") is None:
+        pytest.skip("gcc is needed for the native FMUs")
+    out = tmp_path_factory.mktemp("native")
+    build_native_all(out)
+    return out
+
+
+@pytest.fixture(scope="session")
+def native_ssp(native_dir) -> Path:
+    """build/EMSVehicle-native.ssp as build_fmus.py packs it."""
+    from maglev_cosim.ems import ssp_writer
+
+    return ssp_writer.pack(ROOT / "ssp", native_dir, native_dir / "EMSVehicle-native.ssp")
+
+
+@pytest.fixture(scope="session")
 def system_ssp(fmu_dir) -> Path:
     """build/EMSVehicle.ssp as build_fmus.py packs it, from this session's FMUs."""
     return fmu_dir / "EMSVehicle.ssp"

@@ -43,7 +43,12 @@ def test_units_descriptions_ranges_and_structure(fmu_dir, block):
     defs = {u.get("name"): u.find("BaseUnit").attrib for u in root.find("UnitDefinitions")}
     for name, base in defs.items():
         assert {k: int(v) for k, v in base.items()} == units.base_units(name)
-    svs = root.find("ModelVariables").findall("ScalarVariable")
+    *svs, time = root.find("ModelVariables").findall("ScalarVariable")
+    # the independent variable, last (the FMI layer's, not the declaration's)
+    assert time.attrib == {"name": "time", "valueReference": str(len(svs)),
+                           "description": "Simulation time", "causality": "independent",
+                           "variability": "continuous"}
+    assert [(t.tag, t.attrib) for t in time] == [("Real", {"unit": "s"})] and "s" in defs
     for sv, v in zip(svs, BLOCKS[block].variables, strict=True):
         assert sv.get("description")
         typ = sv[0]
@@ -59,7 +64,7 @@ def test_units_descriptions_ranges_and_structure(fmu_dir, block):
     declared = [k + 1 for k, v in enumerate(BLOCKS[block].variables) if v.causality == "output"]
     assert outputs == declared and initial == declared
     for u in ms.find("Outputs"):
-        assert u.get("dependencies") is not None  # "" = no direct feedthrough
+        assert u.get("dependencies")  # never empty (FMI Library: "no information")
     cs = root.find("CoSimulation").attrib
     assert cs["canGetAndSetFMUstate"] == "true" and cs["canSerializeFMUstate"] == "true"
     de = root.find("DefaultExperiment")
@@ -201,6 +206,42 @@ def run_steps(inst, block, n, start_time=0.0):
         inst.step(start_time + k * dt, dt)
         rows.append(inst.get(outs))
     return rows
+
+
+@pytest.mark.parametrize("kind", ["python", "native"])
+@pytest.mark.parametrize("block", BLOCK_NAMES)
+def test_time_is_the_communication_time_and_cannot_be_set(request, kind, block):
+    """The independent variable `time`: the start time until the first step (also in
+    initialization mode), then each step's end, also after restoring a state; setting
+    it is an fmi2Error, as for an output."""
+    folder = request.getfixturevalue("fmu_dir" if kind == "python" else "native_dir")
+    inst = Fmu(folder / f"{block}.fmu").instantiate("time", logging=True)
+    dt, t = BLOCKS[block].default_step, 0.0123
+    try:
+        inst.setup_experiment(t)
+        assert inst.get(["time"]) == [t]
+        inst.enter_initialization_mode()
+        assert inst.get(["time"]) == [t]
+        inst.exit_initialization_mode()
+        assert inst.get(["time"]) == [t]
+        for h in (dt, dt / 3, 2 * dt, dt):  # variable steps: each communication point
+            inst.step(t, h)
+            t += h
+            assert inst.get(["time"]) == [t]
+        state = inst.slave.getFMUstate()
+        inst.step(t, dt)
+        assert inst.get(["time"]) == [t + dt]
+        inst.slave.setFMUstate(state)
+        assert inst.get(["time"]) == [t]
+        inst.slave.freeFMUstate(state)
+        with pytest.raises(FmuError) as err:
+            inst.set({"time": 1.0})
+        assert err.value.status == 3  # fmi2Error
+        said = f"{block}: time is the independent variable and cannot be set (value 1.0)"
+        assert any(said in m for m in inst.messages), inst.messages
+        assert inst.get(["time"]) == [t]  # unchanged
+    finally:
+        inst.free()
 
 
 @pytest.mark.parametrize("block", BLOCK_NAMES)

@@ -109,8 +109,10 @@ def test_model_description_follows_the_declaration(fmu_dir, block):
     assert root.get("modelName") == block
     declared = BLOCKS[block].variables
     svs = root.find("ModelVariables").findall("ScalarVariable")
-    assert [sv.get("name") for sv in svs] == [v.name for v in declared]
-    for sv, v in zip(svs, declared, strict=True):
+    # the declared variables in their order, then the independent variable (the FMI layer's)
+    assert [sv.get("name") for sv in svs] == [v.name for v in declared] + ["time"]
+    assert [sv.get("valueReference") for sv in svs] == [str(k) for k in range(len(svs))]
+    for sv, v in zip(svs[:-1], declared, strict=True):
         assert sv.get("causality") == v.causality
         assert sv.get("variability") == v.variability
         assert sv.get("description") == v.description

@@ -52,22 +52,41 @@ def _deps(unknown):
 
 @pytest.mark.parametrize("block", BLOCKS)
 def test_every_output_states_its_dependencies_and_their_kind(fmu_dir, block):
+    """An output with direct feedthrough lists its inputs with their kinds; one without
+    lists the independent variable `time` (never an empty list, which FMI Library reads
+    as "no information" when no output has any)."""
     root = md(fmu_dir / f"{block}.fmu")
     svs = root.find("ModelVariables").findall("ScalarVariable")
     index = {sv.get("name"): k + 1 for k, sv in enumerate(svs)}
+    assert svs[index["time"] - 1].get("causality") == "independent"
     itf = INTERFACES[block]
     ms = root.find("ModelStructure")
     for u in ms.find("Outputs"):
         v = itf.variables[int(u.get("index")) - 1]
-        assert _deps(u) == [index[d] for d in v.depends]
-        assert u.get("dependenciesKind") is not None  # "" means none, not "unknown"
-        assert len(u.get("dependenciesKind").split()) == len(v.depends)
+        kinds = u.get("dependenciesKind").split()
+        if v.depends:
+            assert _deps(u) == [index[d] for d in v.depends]
+            assert kinds == list(v.dependency_kinds())
+        else:
+            assert _deps(u) == [index["time"]] and kinds == ["dependent"]
     params = {index[v.name] for v in itf.parameters}
-    for u in ms.find("InitialUnknowns"):
+    initial = list(ms.find("InitialUnknowns"))
+    assert [int(u.get("index")) for u in initial] == [index[v.name] for v in itf.outputs]
+    for u in initial:  # the independent variable is no initial unknown, nor a known there
         v = itf.variables[int(u.get("index")) - 1]
         deps = set(_deps(u))
         assert params <= deps
         assert deps - params == {index[d] for d in v.initial_dependencies()}
+
+
+@pytest.mark.parametrize("block", BLOCKS)
+def test_fmpy_reads_no_input_dependency_where_there_is_no_feedthrough(fmu_dir, block):
+    """What a master does with the structure: the inputs each output depends on."""
+    md_ = Fmu(fmu_dir / f"{block}.fmu").md
+    for u in md_.outputs:
+        inputs = [d.name for d in u.dependencies if d.causality == "input"]
+        assert inputs == list(INTERFACES[block][u.variable.name].depends)
+        assert all(d.causality in ("input", "independent") for d in u.dependencies)
 
 
 @pytest.mark.parametrize("block", BLOCKS)

@@ -211,3 +211,31 @@ def test_large_internal_step_still_locates_the_catcher_impact():
         plant.step(k * 1e-3, 1e-3)
         assert min(plant.gaps()) >= P["gap_min"]
     assert plant.q == [P["gap_min"], 0.0, 0.0] and plant.contacts() == [-1] * 4
+
+
+def test_unbounded_step_counts_and_start_times_are_model_errors():
+    """math.ceil of an infinite ratio raised OverflowError (NaN: ValueError) through
+    step and start; now a ModelError that changes nothing."""
+    plant = Plant({"h_max": 1e-9})
+    before = plant.get_state()
+    with pytest.raises(ModelError, match=r"^Plant: step size 1e\+300 s needs more than 50000 "
+                                         r"internal steps of at most h_max = 1e-09 s$"):
+        plant.step(0.0, 1e300)
+    for t0 in (math.inf, -math.inf, math.nan, 1e305):
+        with pytest.raises(ModelError, match=r"^Plant: start time .* s is not on the sensors' "
+                                             r"sample grid \(t0 / sensor_Ts = "):
+            plant.start(t0)
+        assert plant.get_state() == before
+
+
+def test_outputs_at_a_gap_of_zero_are_a_model_error():
+    """A rail set onto a magnet after the step (the next step would push it back):
+    once a ZeroDivisionError from the coil law."""
+    plant = Plant({"z0": 5e-3})
+    plant.u[7] = -5e-3  # rail[1]: the gap of magnet 1 is 0.0 exactly
+    with pytest.raises(ModelError, match=r"^Plant: gap\[1\] = 0.0 m leaves the current and "
+                                         r"force of magnet 1 undefined \(rail\[1\] = -0.005 m\)"):
+        plant.outputs()
+    plant.step(0.0, DT)  # the catcher pushes magnet 1 back to gap_min, then it falls
+    assert P["gap_min"] <= plant.gaps()[0] < P["gap_min"] + 1e-7
+    assert len(plant.outputs()) > 0

@@ -1,6 +1,7 @@
 """Scenarios: the library's physics against analytic answers, the same runs in libcosim and
 from an exported package, and bad scenario files refused in one line."""
 
+import dataclasses
 import json
 import math
 import subprocess
@@ -13,6 +14,7 @@ from scipy.optimize import fsolve
 
 from maglev_cosim.ems import analysis, cli
 from maglev_cosim.ems import scenario as sc
+from maglev_cosim.ems.system import INTERFACES
 from maglev_cosim.errors import UserError
 from maglev_cosim.model import design, magnet, params
 
@@ -23,21 +25,32 @@ LIBRARY = ["lift", "lift-paper", "land", "payload-drop", "payload-offcentre", "f
            "rail-step", "sensor-noise", "coil-fault"]
 
 
+# every output of every block, beside the scenario's own columns
+EVERY_OUTPUT = [f"{block}.{v.name}" for block, itf in INTERFACES.items() for v in itf.outputs]
+
+
 class Runs:
-    """Each scenario run once per engine when first asked for."""
+    """Each scenario run once per engine when first asked for, recording every output."""
 
     def __init__(self, system_ssp):
         self.ssp, self.cache = system_ssp, {}
 
     def __call__(self, name, engine="internal"):
         if (name, engine) not in self.cache:
-            self.cache[name, engine] = sc.run(sc.find(name), ssp=self.ssp, engine=engine)
+            scn = sc.find(name)
+            scn = dataclasses.replace(scn, record=scn.record + EVERY_OUTPUT)
+            self.cache[name, engine] = sc.run(scn, ssp=self.ssp, engine=engine)
         return self.cache[name, engine]
 
 
 @pytest.fixture(scope="module")
 def runs(system_ssp):
     return Runs(system_ssp)
+
+
+@pytest.fixture(scope="module")
+def native_runs(native_ssp):
+    return Runs(native_ssp)
 
 
 def final(outcome, names):
@@ -173,6 +186,38 @@ def test_libcosim_runs_every_scenario_like_the_internal_master(runs, name):
     ia, ib = (np.array(x) for x in zip(*pairs, strict=True))
     diff = max(np.abs(a[g][ia] - b[g][ib]).max() for g in GAPS)
     assert diff < 20e-6
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(sc.library()))
+def test_the_native_twins_give_every_output_of_the_python_fmus(runs, native_runs, name):
+    """The whole library through build/EMSVehicle-native.ssp and build/EMSVehicle.ssp:
+    every recorded column identical, bit for bit (the C models make the Python models'
+    operations in the same order, see fmi/native/model.h)."""
+    a, b = runs(name), native_runs(name)
+    assert a.result.complete and b.result.complete
+    assert a.result.names == b.result.names and set(EVERY_OUTPUT) <= set(a.result.names)
+    assert len(a.result.data) == len(b.result.data) > 1000
+    differ = [n for n in a.result.names
+              if a.result[n].tobytes() != b.result[n].tobytes()]
+    assert not differ, f"{name}: {differ[:5]}"
+    assert a.metrics == b.metrics
+
+
+@pytest.mark.slow
+@pytest.mark.engines
+@pytest.mark.parametrize("engine", ["libcosim", "ecos"])
+@pytest.mark.parametrize("name", ["lift", "coil-fault"])
+def test_the_native_system_runs_in_libcosim_and_ecos(native_runs, name, engine):
+    pytest.importorskip({"libcosim": "libcosimpy", "ecos": "ecospy"}[engine])
+    if engine == "ecos" and sc.find(name).events:
+        pytest.skip("ecos refuses events (see test_cosim)")
+    a, b = native_runs(name).result.data, native_runs(name, engine).result.data
+    ta = {round(t / 5e-5): k for k, t in enumerate(a["time"])}
+    pairs = [(ta[round(t / 5e-5)], k) for k, t in enumerate(b["time"]) if round(t / 5e-5) in ta]
+    assert len(pairs) >= len(b) - 1 >= len(a) - 2
+    ia, ib = (np.array(x) for x in zip(*pairs, strict=True))
+    assert max(np.abs(a[g][ia] - b[g][ib]).max() for g in GAPS) < 20e-6
 
 
 @pytest.mark.slow
@@ -313,3 +358,18 @@ def test_scenarios_lists_the_library(capsys):
 def test_a_scenario_that_is_neither_in_the_library_nor_a_file():
     with pytest.raises(UserError, match="neither in the library"):
         sc.find("no-such-scenario")
+
+
+def test_an_export_is_the_same_bytes_every_time(system_ssp, tmp_path, capsys):
+    for d in ("a", "b"):
+        assert cli.main(["export", "payload-drop", str(tmp_path / d), "--ssp",
+                         str(system_ssp)]) == 0
+    for f in ("payload-drop.ssp", "payload-drop.json"):
+        assert (tmp_path / "a" / f).read_bytes() == (tmp_path / "b" / f).read_bytes(), f
+    import zipfile
+
+    with zipfile.ZipFile(tmp_path / "a" / "payload-drop.ssp") as z:
+        infos = z.infolist()
+    # not the clock's time, and regular files (what made two exports differ)
+    assert {i.date_time for i in infos} == {(1980, 1, 1, 0, 0, 0)}
+    assert all(i.external_attr >> 16 in (0o100644, 0o100755) for i in infos)

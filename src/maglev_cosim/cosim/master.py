@@ -192,7 +192,7 @@ class Simulation:
              given: Mapping[str, str] | str) -> dict[str, tuple[str, str]]:
         from . import mapping
 
-        fmu_names = [v.name for v in fmu.md.modelVariables]
+        fmu_names = [v.name for v in fmu.md.modelVariables if v.causality != "independent"]
         if given == "auto":
             found = mapping.propose(list(comp.connectors), list(comp.parameters), fmu_names)
         elif isinstance(given, str):

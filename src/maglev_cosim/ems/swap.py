@@ -58,7 +58,7 @@ def check_report(fmu_path: Path, component: str, ssp: Path,
     connected |= {c.start_connector for c in system.connections if c.start_element == component}
     names = None
     if map_arg is not None:
-        fmu_names = [v.name for v in fmu.md.modelVariables]
+        fmu_names = [v.name for v in fmu.md.modelVariables if v.causality != "independent"]
         if map_arg == "auto":
             names = mapping.propose(list(comp.connectors), list(comp.parameters), fmu_names)
         else:

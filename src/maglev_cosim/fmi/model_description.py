@@ -7,6 +7,10 @@ would look algebraic to a master).  This writes them all from the block's declar
 values, the outputs' direct dependencies and their kind, complete InitialUnknowns,
 the DefaultExperiment with the block's natural step, and capability flags that are
 true of these FMUs.
+
+It also declares the independent variable `time` (the FMU's communication time), which
+is the FMI layer's, not the model's: it is not in the declaration, and its value
+reference (`time_vr`) comes after every declared variable's, so none of theirs moves.
 """
 
 from __future__ import annotations
@@ -41,6 +45,15 @@ CAPABILITIES = {
 }
 
 
+TIME_NAME = "time"
+
+
+def time_vr(block: BlockInterface) -> int:
+    """The value reference of `time`: right after the declared variables' (slave.py and
+    native_header.py's TIME_VR use this)."""
+    return len(block.variables)
+
+
 def _num(x: float) -> str:
     return repr(float(x))
 
@@ -56,7 +69,7 @@ def build(block: BlockInterface, guid: str, generation_tool: str) -> Element:
         "variableNamingConvention": "structured",
     })
     SubElement(root, "CoSimulation", {"modelIdentifier": block.name, **CAPABILITIES})
-    units = sorted({v.unit for v in block.variables if v.type == "Real"})
+    units = sorted({v.unit for v in block.variables if v.type == "Real"} | {"s"})
     ud = SubElement(root, "UnitDefinitions")
     for name in units:
         u = SubElement(ud, "Unit", name=name)
@@ -89,16 +102,34 @@ def build(block: BlockInterface, guid: str, generation_tool: str) -> Element:
             if v.max is not None:
                 typ["max"] = str(int(v.max))
         SubElement(sv, v.type, typ)
+    # last in the list (its index after every declared variable's); no start value, no
+    # initial (FMI 2.0 forbids both on the independent variable)
+    time = SubElement(mv, "ScalarVariable", {
+        "name": TIME_NAME, "valueReference": str(time_vr(block)),
+        "description": "Simulation time", "causality": "independent",
+        "variability": "continuous"})
+    SubElement(time, "Real", unit="s")
+    time_index = len(block.variables) + 1
     ms = SubElement(root, "ModelStructure")
     outs = SubElement(ms, "Outputs")
     for v in block.outputs:
-        # an empty dependencies list with an (empty) dependenciesKind: "depends on no
-        # input", which some readers take for "no information" without the kind
-        attrs = {"index": str(index[v.name]),
-                 "dependencies": " ".join(str(index[d]) for d in v.depends),
-                 "dependenciesKind": " ".join(v.dependency_kinds())}
-        SubElement(outs, "Unknown", attrs)
-    init = SubElement(ms, "InitialUnknowns")
+        # The knowns of an output at a communication point are the inputs, the
+        # continuous states and the independent variable (FMI 2.0, ModelStructure); these
+        # FMUs expose no states.  An output with direct feedthrough lists its inputs; an
+        # output without any (it follows the block's state alone: a continuous state, a
+        # sample hold, the step count) lists `time`, through which that state changes.
+        # Its list is then never empty, which FMI Library (3.0.4) would read as "no
+        # information" when no output of the FMU had any dependency (PyFMI then assumes
+        # full feedthrough), and it still names no input: no direct feedthrough.
+        if v.depends:
+            deps = [str(index[d]) for d in v.depends]
+            kinds = list(v.dependency_kinds())
+        else:
+            deps, kinds = [str(time_index)], ["dependent"]
+        SubElement(outs, "Unknown", {"index": str(index[v.name]),
+                                     "dependencies": " ".join(deps),
+                                     "dependenciesKind": " ".join(kinds)})
+    init = SubElement(ms, "InitialUnknowns")  # outputs only: never the independent variable
     params = [index[v.name] for v in block.parameters]  # all initial="exact"
     for v in block.outputs:
         # at initialization an output follows the exact parameters and the inputs it

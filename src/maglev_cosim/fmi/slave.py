@@ -60,6 +60,8 @@ class BlockSlave(Fmi2Slave):
         # FMI get/set goes through this table, so PythonFMU's own variable registry
         # stays empty
         self._lut = []
+        # ... but for `time`, the independent variable (model_description), after them
+        self._time_vr = model_description.time_vr(itf)
         for var in itf.variables:
             if var.causality == PARAMETER:
                 self._lut.append((0, var.name, var))
@@ -100,6 +102,9 @@ class BlockSlave(Fmi2Slave):
         out = []
         lut, n = self._lut, len(self._lut)
         for vr in vrs:
+            if vr == self._time_vr and typ == "Real":  # the communication time
+                out.append(self._time)
+                continue
             if not 0 <= vr < n or lut[vr][2].type != typ:
                 self._fail(ModelError(f"{self.interface.name}: value reference {vr} is not "
                                       f"a {typ} variable"))
@@ -154,6 +159,10 @@ class BlockSlave(Fmi2Slave):
                 # because PythonFMU's own reset leaks a little memory every time
                 self._reset_in_place()
                 self.log_queue.clear()
+                continue
+            if vr == self._time_vr and typ == "Real":
+                self._fail(ModelError(f"{self.interface.name}: time is the independent "
+                                      f"variable and cannot be set (value {value!r})"))
                 continue
             if not 0 <= vr < n or lut[vr][2].type != typ:
                 self._fail(ModelError(f"{self.interface.name}: value reference {vr} is not "

@@ -9,7 +9,10 @@ s = +1), the catcher at least at ``gap_min`` (s = -1).
 Contact forces come from a small linear complementarity problem (LCP) solved by
 enumeration, impacts from the same LCP on velocities; the plant locates impact
 instants inside its step by bisection, so there is no penetration and no
-bouncing.  Resting on three or four skids the pose is exact.
+bouncing.  Resting on three or four skids the pose is exact.  A rail step moves the
+stops under the body: the stops it brings up push the body, inelastically, into the
+nearest pose between all eight stops (a tilted one if need be); only a track twisted
+beyond what the stops allow leaves no pose (a ModelError naming the rail).
 """
 
 from __future__ import annotations
@@ -19,10 +22,12 @@ from collections.abc import Callable
 from itertools import combinations
 
 from ..errors import ModelError
+from .arith import add
 
 TOL_POS = 1e-12  # m: a stop point this close to its stop is on it
 TOL_VEL = 1e-9  # m/s: ... and not moving away faster than this is in contact
 TOL_LCP = 1e-9  # relative tolerance of the complementarity conditions
+FOLLOW = 1e-6  # m: a body held by a stop follows it when the rail moves it by less
 
 Active = tuple[tuple[int, int], ...]  # (stop point, side) pairs in contact
 
@@ -44,7 +49,7 @@ def solve(a: list[list[float]], b: list[float]) -> list[float] | None:
                     m[r][k] -= f * m[c][k]
     x = [0.0] * n
     for r in range(n - 1, -1, -1):
-        x[r] = (m[r][n] - sum(m[r][k] * x[k] for k in range(r + 1, n))) / m[r][r]
+        x[r] = (m[r][n] - add(m[r][k] * x[k] for k in range(r + 1, n))) / m[r][r]
     return x
 
 
@@ -71,7 +76,7 @@ class Stops:
         self.nominal = [(p[1], p[2]) for p in points] == [(b, -a), (-b, -a), (b, a), (-b, a)]
         # Minv G^T for each stop point, and G Minv G^T (the contact compliance)
         self.mg = [minv_times(gs) for gs in points]
-        self.w = [[sum(points[r][c] * self.mg[s][c] for c in range(3)) for s in range(4)]
+        self.w = [[add(points[r][c] * self.mg[s][c] for c in range(3)) for s in range(4)]
                   for r in range(4)]
         self._inverses: dict[tuple, list[list[float]] | None] = {}
 
@@ -110,7 +115,7 @@ class Stops:
                 inv = self.compliance_inv(act) if act else []
                 if inv is None:
                     continue
-                x = [sum(inv[r][c] * b[act[c]] for c in range(size)) for r in range(size)]
+                x = [add(inv[r][c] * b[act[c]] for c in range(size)) for r in range(size)]
                 if any(xi < -TOL_LCP * scale for xi in x):
                     continue
                 ok = True
@@ -118,7 +123,7 @@ class Stops:
                     if j in act:
                         continue
                     n, sn = j
-                    wj = b[j] - sum(sn * sm * self.w[n][m] * x[c]
+                    wj = b[j] - add(sn * sm * self.w[n][m] * x[c]
                                     for c, (m, sm) in enumerate(act))
                     if wj > TOL_LCP * scale:
                         ok = False
@@ -145,7 +150,7 @@ class Stops:
         """The accelerations with the contact forces of the active set added."""
         inv = self.compliance_inv(active)
         b = [self.phid(acc, n, s) for (n, s) in active]
-        x = [sum(inv[r][c] * b[c] for c in range(len(b))) for r in range(len(b))]
+        x = [add(inv[r][c] * b[c] for c in range(len(b))) for r in range(len(b))]
         for (n, s), xi in zip(active, x, strict=True):
             mg = self.mg[n]
             acc = [acc[c] - s * xi * mg[c] for c in range(3)]
@@ -154,32 +159,89 @@ class Stops:
     def project(self, q: list[float], qd: list[float], active: Active
                 ) -> tuple[list[float], list[float]]:
         """Put the points of the active set exactly on their stops (positions and
-        velocities); `q` and `qd` are changed in place where not replaced."""
+        velocities) with no point beyond any stop; `q` and `qd` are not changed.
+
+        After an instant change of the rail `active` may hold stops that moved: a point
+        beyond one of its stops is on that one (not on the other, which the rail took
+        away), and a stop that moved away from its point by more than FOLLOW no longer
+        holds it (the body falls onto it later, it is not pulled after it).  When the
+        projection onto the active stops would put another point beyond its stop, or
+        the active stops are more than the three degrees of freedom can meet, the
+        stops push the body into the nearest pose between all of them (`_settle`)."""
         if not active:
             return q, qd
-        on = dict(active)  # point -> side
+        on: dict[int, int] = {}  # point -> side: the stop it is nearer to or beyond
+        for n, s in active:
+            if n not in on or self.phi(q, n, s) > self.phi(q, n, on[n]):
+                on[n] = s
+        held = tuple((n, s) for n, s in sorted(on.items()) if self.phi(q, n, s) > -FOLLOW)
         if len(on) >= 3:
             # fully supported: the pose from the stop heights.  On a warped track four
             # heights disagree: the body rests on the three that keep the fourth clear
-            # (a stop the chosen three would push it through is a support to try too)
-            pool = dict(on)
+            # (a stop the chosen three would push it through is a support to try too:
+            # one at the body, then one the rail moved away, but not far enough)
+            pool = dict(held)
             for n in range(4):
                 for side in (1, -1):
-                    if n not in pool and abs(self.phi(q, n, side)) < 1e-6:
+                    if n not in pool and abs(self.phi(q, n, side)) < FOLLOW:
                         pool[n] = side
-            for rows in _supports(sorted(pool.items())):
-                q3 = self._pose(rows)
-                if q3 is not None and self._clear(q3):
-                    return q3, [0.0, 0.0, 0.0]
-        inv = self.compliance_inv(active)
-        for vec, err in ((q, [self.phi(q, n, s) for n, s in active]),
-                         (qd, [self.phid(qd, n, s) for n, s in active])):
-            x = [sum(inv[r][c] * err[c] for c in range(len(err))) for r in range(len(err))]
-            for (n, s), xi in zip(active, x, strict=True):
-                mg = self.mg[n]
-                for c in range(3):
-                    vec[c] -= s * xi * mg[c]
-        return q, qd
+            wider = {**pool, **{n: s for n, s in on.items() if n not in pool}}
+            for supports in (pool, wider) if wider != pool else (pool,):
+                for rows in _supports(sorted(supports.items())):
+                    q3 = self._pose(rows)
+                    if q3 is not None and self._clear(q3):
+                        return q3, [0.0, 0.0, 0.0]
+        if not held:
+            if self._clear(q):  # every active stop moved away: the body stays
+                return q, qd
+        else:
+            inv = self.compliance_inv(held)
+            if inv is not None:
+                q1, qd1 = list(q), list(qd)
+                for vec, err in ((q1, [self.phi(q, n, s) for n, s in held]),
+                                 (qd1, [self.phid(qd, n, s) for n, s in held])):
+                    x = [add(inv[r][c] * err[c] for c in range(len(err)))
+                         for r in range(len(err))]
+                    for (n, s), xi in zip(held, x, strict=True):
+                        mg = self.mg[n]
+                        for c in range(3):
+                            vec[c] -= s * xi * mg[c]
+                if self._clear(q1):
+                    return q1, qd1
+        q1 = self._settle(q)
+        return q1, self.impact(q1, qd)
+
+    def _settle(self, q: list[float]) -> list[float]:
+        """The pose nearest `q` in the body's mass metric with no point beyond any stop
+        (where perfectly inelastic stops push the body): the LCP
+        phi_j(q') = phi_j(q) - sum_k A_jk x_k <= 0, x >= 0, x phi(q') = 0 over all eight
+        stops, A the signed contact compliance.  Its solution q' is unique (M is
+        positive definite); it is found by enumeration, smallest sets first, of at most
+        three stops (the body has three degrees of freedom: four stops, or both stops
+        of one point, are singular).  A ModelError when no pose fits between the stops."""
+        stops = [(n, s) for n in range(4) for s in (1, -1)]
+        b = [self.phi(q, n, s) for n, s in stops]
+        tol = 1e-3 * TOL_POS
+        for size in range(4):
+            for act in combinations(range(8), size):
+                a = [[stops[j][1] * stops[k][1] * self.w[stops[j][0]][stops[k][0]]
+                      for k in act] for j in act]
+                x = solve(a, [b[j] for j in act])
+                if x is None or any(x[r] * a[r][r] < -tol for r in range(size)):
+                    continue
+                if all(b[j] - add(stops[j][1] * stops[k][1] * self.w[stops[j][0]][stops[k][0]]
+                                  * x[c] for c, k in enumerate(act)) <= tol
+                       for j in range(8) if j not in act):
+                    q1 = list(q)
+                    for k, xi in zip(act, x, strict=True):
+                        n, s = stops[k]
+                        mg = self.mg[n]
+                        for c in range(3):
+                            q1[c] -= s * xi * mg[c]
+                    return q1
+        raise ModelError(f"Plant: no pose of the vehicle keeps every magnet between its "
+                         f"catcher and its skid on the rail {self.r} m (gap_min = "
+                         f"{self.lim[-1]!r} m, gap_land = {self.lim[1]!r} m)")
 
     def _clear(self, q: list[float]) -> bool:
         """No stop point beyond any stop."""

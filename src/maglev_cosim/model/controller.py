@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import math
 
+from .arith import add
 from .controller_interface import CONTROLLER
 from .declaration import INPUT, names
 from .sampling import SampledBlock, clamp
@@ -167,8 +168,8 @@ class Controller(SampledBlock):
         p, ts = self.p, self.p["Ts"]
         k = p["k_model"]
         forces = [k * cur[n] * cur[n] / (gaps[n] * gaps[n]) for n in range(4)]
-        sums = [sum(forces), sum(self._y[n] * forces[n] for n in range(4)),
-                sum(self._x[n] * forces[n] for n in range(4))]
+        sums = [add(forces), add(self._y[n] * forces[n] for n in range(4)),
+                add(self._x[n] * forces[n] for n in range(4))]
         if not any(self._dead):
             if self._est is None:
                 self._est = sums

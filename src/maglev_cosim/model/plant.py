@@ -19,8 +19,9 @@ Physics (ems-vehicle.md):
   (contact.py): the landing skids hold each point's gap at most ``gap_land``,
   the catcher at least ``gap_min``; impact instants are located inside the step
   by bisection, so there is no penetration and no bouncing.  Resting on three or
-  four skids the position is exact: z = gap_land, alpha = beta = 0.  The rail
-  irregularity changes the magnetic gaps only, not the stops.
+  four skids the position is exact (z = gap_land, alpha = beta = 0 on a straight
+  track).  The skids and the catcher belong to the track: they act on the gap with
+  the rail irregularity included, so a rail step moves them under the body.
 
 Integration: classical RK4 with a fixed internal step h = dt / ceil(dt / h_max)
 inside each communication step dt.  Bound on h_max: with the inputs held, the
@@ -39,6 +40,7 @@ import math
 
 from ..errors import ModelError, ParameterError
 from . import magnet
+from .arith import add
 from .contact import TOL_POS, Stops, solve
 from .declaration import INPUT, OUTPUT, BlockInterface, check_parameters, names
 from .plant_interface import PLANT
@@ -95,9 +97,9 @@ class Plant:
         self._configure_mass((0.0, 0.0, 0.0))
         ts = p["sensor_Ts"]
         self.gap_sensors = SensorBank("gap", 4, p["gap_sensor_noise"], p["gap_sensor_T"], ts,
-                                      int(p["sensor_seed"]))
+                                      int(p["sensor_seed"]), stream=0)
         self.i_sensors = SensorBank("i", 4, p["i_sensor_noise"], p["i_sensor_T"], ts,
-                                    int(p["sensor_seed"]))
+                                    int(p["sensor_seed"]), stream=1)
         self.reset()
 
     def _configure_mass(self, payload: tuple[float, float, float]) -> None:
@@ -132,7 +134,19 @@ class Plant:
     # ------------------------------------------------------------------ state
     def reset(self) -> None:
         """Back to the initial state given by z0, alpha0, beta0 (coils without current),
-        the payload, rail and faults as the inputs are now."""
+        the payload, rail and faults as the inputs are now: the body is put on its
+        stops on a straight track, then takes up the inputs as at a first step (so a
+        rail given from the start gives the same rest pose).  A failed reset changes
+        nothing."""
+        before = self.get_state() if hasattr(self, "q") else None
+        try:
+            self._reset()
+        except ModelError:
+            if before is not None:
+                self.set_state(before)
+            raise
+
+    def _reset(self) -> None:
         p = self.p
         self._configure_mass((0.0, 0.0, 0.0))
         self.stops.r = [0.0] * 4
@@ -148,17 +162,35 @@ class Plant:
         self.lam = [0.0] * 4
         self.time = 0.0
         self.active: tuple[tuple[int, int], ...] = ()
-        self._apply_inputs()
+        # the contacts on the straight track (the magnets carry no current: the rail
+        # does not matter to the forces), which the inputs then change
+        u, self.u = self.u, list(self.u)
+        try:
+            for k in self._ir:
+                self.u[k] = 0.0
+            self._update_contacts()
+        finally:
+            self.u = u
         self._project()
+        self._apply_inputs()
         self._update_contacts()
         self.start(0.0)
 
     def start(self, t0: float) -> None:
         """Begin at time t0 (the sensors' sample grid starts there)."""
-        self.time = t0
-        self.gap_sensors.reset(t0)
-        self.i_sensors.reset(t0)
-        self._sample_sensors(t0)
+        ts = self.p["sensor_Ts"]
+        if not math.isfinite(t0 / ts - 1e-9):  # the sample index math.ceil would fail on
+            raise ModelError(f"Plant: start time {t0!r} s is not on the sensors' sample "
+                             f"grid (t0 / sensor_Ts = {t0 / ts!r})")
+        before = self.get_state()
+        try:
+            self.time = t0
+            self.gap_sensors.reset(t0)
+            self.i_sensors.reset(t0)
+            self._sample_sensors(t0)
+        except ModelError:  # the current sensors' first sample at a gap of 0
+            self.set_state(before)
+            raise
 
     def _apply_inputs(self) -> None:
         """Take up the inputs that change the body or the stops: the payload (momentum
@@ -169,7 +201,7 @@ class Plant:
         self._open = tuple(u[k] >= 0.5 for k in self._ifault)
         payload = (u[self._ipay[0]], u[self._ipay[1]], u[self._ipay[2]])
         if payload != self._payload:
-            mom = [sum(self._mass0[r][c] * self.qd[c] for c in range(3)) for r in range(3)]
+            mom = [add(self._mass0[r][c] * self.qd[c] for c in range(3)) for r in range(3)]
             self._configure_mass(payload)
             self.qd = self._mv(mom)
             self._after_jump()
@@ -387,6 +419,9 @@ class Plant:
                 if not math.isfinite(value):
                     raise ModelError(f"Plant: input {name} = {value!r} is not finite")
         h_max = self.p["h_max"]
+        if not math.isfinite(dt / h_max - 1e-9):  # math.ceil would fail on it
+            raise ModelError(f"Plant: step size {dt!r} s needs more than {MAX_SUBSTEPS} "
+                             f"internal steps of at most h_max = {h_max!r} s")
         n = max(1, math.ceil(dt / h_max - 1e-9))
         if n > MAX_SUBSTEPS:
             raise ModelError(f"Plant: step size {dt!r} s needs {n} internal steps of at most "
@@ -465,7 +500,21 @@ class Plant:
 
     def currents(self) -> list[float]:
         gaps = self.gaps()
-        return [self._coil(n, self.lam[n], gaps[n])[0] for n in range(4)]
+        return [c[0] for c in self._coils(gaps)]
+
+    def _coils(self, gaps: list[float]) -> list[tuple[float, float]]:
+        """(current, force) of every magnet at `gaps` with the present flux linkages; a
+        gap the coil law cannot take (0: a rail set onto the magnet after the step) is a
+        ModelError."""
+        out = []
+        for n in range(4):
+            try:
+                out.append(self._coil(n, self.lam[n], gaps[n]))
+            except ZeroDivisionError:
+                raise ModelError(f"Plant: gap[{n + 1}] = {gaps[n]!r} m leaves the current and "
+                                 f"force of magnet {n + 1} undefined (rail[{n + 1}] = "
+                                 f"{self.u[self._ir[n]]!r} m)") from None
+        return out
 
     def _flux(self, currents: list[float], gaps: list[float]) -> list[float]:
         """Flux linkages that carry `currents` at `gaps` (inverse of `_coil`)."""
@@ -493,7 +542,7 @@ class Plant:
     def outputs(self) -> list[float]:
         """All declared outputs in declared order (`steps` is the FMU wrapper's: 0 here)."""
         gaps = self.gaps()
-        coils = [self._coil(n, self.lam[n], gaps[n]) for n in range(4)]
+        coils = self._coils(gaps)
         cur = [c[0] for c in coils]
         forces = [c[1] for c in coils]
         values = (gaps + cur + list(self.q) + forces + self.gap_sensors.read(gaps)

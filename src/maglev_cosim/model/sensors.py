@@ -9,6 +9,11 @@ without a lag), started at ``y = x + sigma w`` at the first sample, and holds
 ``y_k`` until the next sample.  The noise ``w_k`` is a seeded standard normal
 sequence from the first sample of the run: the same seed gives the same noise,
 whatever the master's step sizes, and again after a reset.
+
+The generator is ``random.Random(2 * seed + stream)`` (stream 0: the gap sensors, 1:
+the current sensors), drawn with ``gauss``.  An integer seed, unlike a str one (hashed
+with SHA-512), keys CPython's Mersenne Twister directly with its 32-bit words, so the
+native twin (sensors.c) reproduces the sequence bit for bit.
 """
 
 from __future__ import annotations
@@ -21,12 +26,12 @@ class SensorBank:
     """`n` like sensors (the four gaps, the four currents)."""
 
     def __init__(self, name: str, n: int, noise: float, lag: float, ts: float,
-                 seed: int) -> None:
+                 seed: int, stream: int = 0) -> None:
         self.name, self.n = name, n
         self.noise, self.ts = noise, ts
         self.ideal = noise == 0.0 and lag == 0.0
         self.a = math.exp(-ts / lag) if lag > 0.0 else 0.0
-        self._seed = f"maglev-cosim {name} {seed}"  # str seeds are hashed portably
+        self._seed = 2 * seed + stream  # one generator per bank, the same in sensors.c
         self.reset(0.0)
 
     def reset(self, t0: float) -> None:
