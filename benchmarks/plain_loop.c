@@ -1,6 +1,6 @@
 /*
- * plain_loop.c - the three blocks' C models (src/maglev_cosim/model/*.c) in a closed loop
- * with no FMI in between: the physical limit of the native twins.  bench_native.py
+ * plain_loop.c - the three blocks' C models (the .c files in src/maglev_cosim/model/)
+ * in a closed loop with no FMI in between: the physical limit of the native twins.  bench_native.py
  * compiles each model into its own shared library (the models share symbol names),
  * hands their functions and the wiring to plain_run(), and times it.
  *
@@ -43,18 +43,18 @@ int plain_run(Block *b, int64_t n_blocks, const Wire *w, int64_t n_wires, double
     }
     for (int64_t i = 0; i < n_blocks; ++i)
         if (b[i].restart(b[i].model, b[i].u, t0, why, n)) return (int)i + 1;
+    char due[16];
+    if (n_blocks > 16) return -1;
     for (int64_t tick = 0; tick < n_ticks; ++tick) {
         double t = t0 + (double)tick * base;
         int64_t left = n_ticks - tick;
+        for (int64_t i = 0; i < n_blocks; ++i) due[i] = tick % b[i].ticks == 0;
         for (int64_t i = 0; i < n_blocks; ++i)
-            if (tick % b[i].ticks == 0 && b[i].outputs(b[i].model, b[i].u, b[i].y, why, n))
-                return (int)i + 1;
-        for (int64_t c = 0; c < n_wires; ++c) {
-            Block *d = &b[w[c].dst];
-            if (tick % d->ticks == 0) d->u[w[c].k] = b[w[c].src].y[w[c].j];
-        }
+            if (due[i] && b[i].outputs(b[i].model, b[i].u, b[i].y, why, n)) return (int)i + 1;
+        for (int64_t c = 0; c < n_wires; ++c)
+            if (due[w[c].dst]) b[w[c].dst].u[w[c].k] = b[w[c].src].y[w[c].j];
         for (int64_t i = 0; i < n_blocks; ++i) {
-            if (tick % b[i].ticks) continue;
+            if (!due[i]) continue;
             int64_t m = b[i].ticks <= left ? b[i].ticks : left;
             if (b[i].step(b[i].model, b[i].u, t, (double)m * base, why, n)) return (int)i + 1;
         }

@@ -48,6 +48,7 @@ FLAGS = ("-O2", "-ffp-contract=off", "-fno-fast-math", "-std=c11", "-fPIC", "-sh
 CHUNK_TICKS = 256  # the first chunk
 CHUNK_SECONDS = 0.02
 _MAX_CHUNK = 1 << 22
+MAX_PORTS = 4096  # loop.c's
 
 _MODES = {"default": 0, "libcosim": 1, "ecos": 2}
 _CALLS = ("fmi2DoStep", "fmi2GetReal", "fmi2SetReal", "fmi2GetInteger")
@@ -153,6 +154,9 @@ class CompiledLoop:
         why = available()
         if why is not None:
             raise CosimError(f"the compiled loop cannot run: {why}")
+        if len(comps) > MAX_PORTS:
+            raise CosimError(f"the compiled loop runs at most {MAX_PORTS} components "
+                             f"({len(comps)} here)")
         self.comps = comps
         index = {id(p): i for i, p in enumerate(comps)}
         self._keep: list[object] = []  # what the C structures point into

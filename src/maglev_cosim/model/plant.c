@@ -657,6 +657,22 @@ int model_outputs(Model *m, const double u[], double y[], char *why, size_t n) {
     return 0;
 }
 
+/* The model before a step, for a failed step to change nothing: bytewise (the padding
+ * too), but without the random generators of ideal sensor banks, which never draw (2.5 kB
+ * each, most of the model: copied at every step they would cost a third of it). */
+static void save(Model *to, const Model *from) {
+    memcpy(to, from, offsetof(Model, gap_sensors));
+    const SensorBank *banks[2] = {&from->gap_sensors, &from->i_sensors};
+    SensorBank *out[2] = {&to->gap_sensors, &to->i_sensors};
+    for (int k = 0; k < 2; k++)
+        memcpy(out[k], banks[k], banks[k]->ideal ? offsetof(SensorBank, rng)
+                                                 : sizeof(SensorBank));
+}
+
+static void restore(Model *m, const Model *saved) {
+    save(m, saved); /* (a bank's idealness is a parameter's: the same in both) */
+}
+
 int model_step(Model *m, const double u[], double t, double dt, char *why, size_t n) {
     char b1[32], b2[32];
     if (!(dt > 0.0) || !isfinite(dt)) {
@@ -684,8 +700,8 @@ int model_step(Model *m, const double u[], double t, double dt, char *why, size_
                  MAX_SUBSTEPS);
         return CONTACT_ERROR;
     }
-    Model before; /* memcpy, not assignment: the padding too */
-    memcpy(&before, m, sizeof before);
+    Model before;
+    save(&before, m);
     int st = step_body(m, u, t, dt, nsub, why, n);
     if (!st) {
         int finite = 1;
@@ -710,7 +726,7 @@ int model_step(Model *m, const double u[], double t, double dt, char *why, size_
         add_inputs(why, n, &len, u);
     }
     if (st) {
-        memcpy(m, &before, sizeof *m); /* a failed step changes nothing */
+        restore(m, &before); /* a failed step changes nothing */
         return st;
     }
     m->time += dt;

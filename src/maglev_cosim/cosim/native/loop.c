@@ -25,6 +25,8 @@ typedef int (*GetIntFn)(void *, const unsigned *, size_t, int *);
 /* (port, tick, t) -> 0 to go on, non-zero to return to Python at once */
 typedef int (*DriveFn)(int, int64_t, double);
 
+#define MAX_PORTS 4096 /* components in one system */
+
 enum { CALL_DO_STEP = 0, CALL_GET_REAL = 1, CALL_SET_REAL = 2, CALL_GET_INT = 3 };
 enum { MODE_DEFAULT = 0, MODE_LIBCOSIM = 1, MODE_ECOS = 2 };
 enum { SRC_CO = 0, SRC_RR = 1, SRC_RI = 2, SRC_RN = 3 };
@@ -101,12 +103,6 @@ static int fail(Plan *plan, int64_t port, int call, int status, double t) {
     plan->err_status = status;
     plan->err_t = t;
     return RET_ERROR;
-}
-
-/* Python's n % m for m > 0 (never negative) */
-static int64_t pymod(int64_t n, int64_t m) {
-    int64_t r = n % m;
-    return r < 0 ? r + m : r;
 }
 
 static int fetch(Plan *plan, int64_t i) {
@@ -208,7 +204,7 @@ static int64_t next_busy(const Plan *plan, int64_t tick) {
 
 /* _run_default (and libcosim's push with only_finishing) */
 static int run_default(Plan *plan, double *rows, int64_t *n_rows, int64_t max_rows,
-                       int64_t max_tick) {
+                       int64_t max_tick, char *due) {
     const int64_t n_ticks = plan->n_ticks, every = plan->every;
     const double base = plan->base, t0 = plan->t0;
     const int finishing = plan->mode == MODE_LIBCOSIM;
@@ -218,9 +214,11 @@ static int run_default(Plan *plan, double *rows, int64_t *n_rows, int64_t max_ro
             plan->tick = tick;
             return RET_CHUNK;
         }
+        /* the due components, once a tick (a 64-bit division costs tens of cycles) */
         int any = 0;
-        for (int64_t i = 0; i < plan->n_ports; ++i) any |= DUE(plan, i, tick);
-        if (!any && tick % every) {
+        for (int64_t i = 0; i < plan->n_ports; ++i) any |= due[i] = DUE(plan, i, tick);
+        const int64_t rec_phase = tick % every;
+        if (!any && rec_phase) {
             tick = next_busy(plan, tick);
             continue;
         }
@@ -228,21 +226,22 @@ static int run_default(Plan *plan, double *rows, int64_t *n_rows, int64_t max_ro
         int64_t left = n_ticks - tick;
         plan->tick = tick;
         if (tick) {
+            const int64_t to_record = rec_phase ? every - rec_phase : 0; /* (-tick) % every */
             for (int64_t i = 0; i < plan->n_ports; ++i) {
-                if (!DUE(plan, i, tick)) continue;
+                if (!due[i]) continue;
                 TRY(fetch(plan, i));
-                if (pymod(-tick, every) < plan->ports[i].ticks) TRY(fetch_recorded(plan, i));
+                if (to_record < plan->ports[i].ticks) TRY(fetch_recorded(plan, i));
             }
             for (int64_t i = 0; i < plan->n_ports; ++i) {
-                if (!DUE(plan, i, tick)) continue;
+                if (!due[i]) continue;
                 if (plan->ports[i].has_drive && plan->drive((int)i, tick, t))
                     return RET_CALLBACK;
                 TRY(push(plan, i, finishing ? tick : -1));
             }
-            if (tick % every == 0) sample(plan, tick, rows + (*n_rows)++ * (plan->n_cols + 1));
+            if (rec_phase == 0) sample(plan, tick, rows + (*n_rows)++ * (plan->n_cols + 1));
         }
         for (int64_t i = 0; i < plan->n_ports; ++i) {
-            if (!DUE(plan, i, tick)) continue;
+            if (!due[i]) continue;
             int64_t n = plan->ports[i].ticks;
             TRY(step(plan, i, t, (double)(n <= left ? n : left) * base));
         }
@@ -262,7 +261,7 @@ static int run_default(Plan *plan, double *rows, int64_t *n_rows, int64_t max_ro
 
 /* _run_ecos */
 static int run_ecos(Plan *plan, double *rows, int64_t *n_rows, int64_t max_rows,
-                    int64_t max_tick) {
+                    int64_t max_tick, char *due) {
     const int64_t n_ticks = plan->n_ticks, every = plan->every;
     const double base = plan->base, t0 = plan->t0;
     int64_t tick = plan->tick;
@@ -273,9 +272,14 @@ static int run_ecos(Plan *plan, double *rows, int64_t *n_rows, int64_t max_rows,
         }
         int64_t nxt = tick + 1;
         int any = 0;
-        for (int64_t i = 0; i < plan->n_ports; ++i)
-            any |= DUE(plan, i, tick) | DUE(plan, i, nxt);
-        if (!any && nxt % every && nxt < n_ticks) {
+        char *due_now = due, *due_next = due + plan->n_ports;
+        for (int64_t i = 0; i < plan->n_ports; ++i) {
+            due_now[i] = DUE(plan, i, tick);
+            due_next[i] = DUE(plan, i, nxt);
+            any |= due_now[i] | due_next[i];
+        }
+        const int64_t rec_phase = nxt % every;
+        if (!any && rec_phase && nxt < n_ticks) {
             tick = next_busy(plan, nxt) - 1;
             continue;
         }
@@ -283,23 +287,24 @@ static int run_ecos(Plan *plan, double *rows, int64_t *n_rows, int64_t max_rows,
         int64_t left = n_ticks - tick;
         plan->tick = tick;
         for (int64_t i = 0; i < plan->n_ports; ++i) {
-            if (!DUE(plan, i, tick)) continue;
+            if (!due_now[i]) continue;
             int64_t n = plan->ports[i].ticks;
             TRY(step(plan, i, t, (double)(n <= left ? n : left) * base));
         }
+        const int64_t to_record = rec_phase ? every - rec_phase : 0; /* (-nxt) % every */
         for (int64_t i = 0; i < plan->n_ports; ++i) {
-            if (!DUE(plan, i, tick)) continue;
+            if (!due_now[i]) continue;
             TRY(fetch(plan, i));
-            if (pymod(-nxt, every) < plan->ports[i].ticks) TRY(fetch_recorded(plan, i));
+            if (to_record < plan->ports[i].ticks) TRY(fetch_recorded(plan, i));
         }
         for (int64_t i = 0; i < plan->n_ports; ++i) {
-            if (!DUE(plan, i, nxt)) continue;
+            if (!due_next[i]) continue;
             if (plan->ports[i].has_drive && nxt < n_ticks &&
                 plan->drive((int)i, nxt, t0 + (double)nxt * base))
                 return RET_CALLBACK;
             TRY(push(plan, i, -1));
         }
-        if (nxt % every == 0) sample(plan, nxt, rows + (*n_rows)++ * (plan->n_cols + 1));
+        if (rec_phase == 0) sample(plan, nxt, rows + (*n_rows)++ * (plan->n_cols + 1));
         tick = nxt;
     }
     plan->tick = n_ticks;
@@ -315,8 +320,10 @@ static int run_ecos(Plan *plan, double *rows, int64_t *n_rows, int64_t max_rows,
 /* Run from plan->tick until max_tick (or the end); rows go to rows[*n_rows...] of a
  * buffer of max_rows rows of n_cols + 1 doubles.  Returns RET_*. */
 int loop_run(Plan *plan, double *rows, int64_t *n_rows, int64_t max_rows, int64_t max_tick) {
-    if (plan->mode == MODE_ECOS) return run_ecos(plan, rows, n_rows, max_rows, max_tick);
-    return run_default(plan, rows, n_rows, max_rows, max_tick);
+    char due[2 * MAX_PORTS];
+    if (plan->n_ports > MAX_PORTS) return fail(plan, -1, CALL_DO_STEP, -1, 0.0);
+    if (plan->mode == MODE_ECOS) return run_ecos(plan, rows, n_rows, max_rows, max_tick, due);
+    return run_default(plan, rows, n_rows, max_rows, max_tick, due);
 }
 
 /* The layout check: Python's ctypes structures must have these sizes. */

@@ -250,7 +250,9 @@ static double output(Instance *c, int k) { /* slave._output */
             fail(c, "%s", why);
             return NAN;
         }
-        for (int j = 0; j < N_VARIABLES; ++j) {
+        int finite = 1;
+        for (int o = 0; o < NY; ++o) finite &= o == c->steps_k || isfinite(y[o]);
+        for (int j = 0; !finite && j < N_VARIABLES; ++j) { /* the first declared, as Python */
             const Var *v = &VARS[j];
             if (v->causality == CAUSALITY_OUTPUT && v->index != c->steps_k &&
                 !isfinite(y[v->index])) {
