@@ -81,6 +81,12 @@ def test_the_lift_through_the_python_fmus_is_bit_identical(system_ssp, mode):
     assert_same(a, b)
 
 
+@pytest.mark.parametrize("mode", MODES)
+def test_the_lift_through_the_native_twins_is_bit_identical(native_ssp, mode):
+    a, b = both(native_ssp, {"stop_time": 0.05, "output_interval": 3e-4}, mode=mode)
+    assert_same(a, b)
+
+
 def test_scenario_drives_on_the_lift_are_bit_identical(system_ssp):
     run = {"stop_time": 0.02,
            "signals": [InputSignal("Plant", "F_ext", Noise(50.0, 200.0, 1e-4, seed=3)),
@@ -202,3 +208,20 @@ def test_sigint_stops_the_compiled_loop_within_a_chunk(system_ssp):
     assert exc.reason == "interrupted by the user" and 0.003 < exc.time_reached <= 0.02
     assert exc.result["time"][-1] <= exc.time_reached and not exc.result.complete
     assert all(c.inst is None for c in sim.comps.values())
+
+
+def test_native_runs_the_native_twins_from_the_command_line(native_ssp, tmp_path, monkeypatch,
+                                                            capsys):
+    from maglev_cosim.ems import cli
+
+    monkeypatch.chdir(tmp_path)
+    args = ["run", "lift", "--native", "--stop-time", "0.02", "--no-plot", "--quiet"]
+    assert cli.main(args) == 2  # not built here yet: said in one line
+    assert "build/EMSVehicle-native.ssp not found" in capsys.readouterr().err
+    (tmp_path / "build").mkdir()
+    shutil.copy(native_ssp, tmp_path / "build" / "EMSVehicle-native.ssp")
+    assert cli.main(args) == 0
+    summary = (tmp_path / "out" / "summary.json").read_text()
+    assert "EMSVehicle-native.ssp" in summary
+    assert cli.main([*args, "--ssp", str(native_ssp)]) == 2  # one or the other
+    assert "give one of them" in capsys.readouterr().err
