@@ -33,6 +33,11 @@ def input_sequence(block: str, n: int, seed: int) -> list[dict[str, float]]:
     return seq
 
 
+def bits(values):
+    """An FMU's values as compared bit for bit: each Real as its hex form, Integers as is."""
+    return [float(x).hex() if isinstance(x, float) else x for x in values]
+
+
 def run_fmu(path, block, seq, dt, start_values, names=None, t0=0.0):
     """Drive an FMU with one input dict per step; the listed outputs (default all) after
     each step."""

@@ -44,6 +44,20 @@ def compile_model(block: BlockInterface, sources: list[str]) -> Path:
     return lib
 
 
+def step_both(py, c, t: float, dt: float) -> str | None:
+    """One step of the Python model and of its C twin: both fail with the same text (which
+    is returned) or neither does (None)."""
+    err = []
+    for m in (py, c):
+        try:
+            m.step(t, dt)
+            err.append(None)
+        except ModelError as exc:
+            err.append(str(exc))
+    assert err[0] == err[1]
+    return err[0]
+
+
 class NativeModel:
     """The C model with the Python model's protocol: set `u[k]`, call `step`, read
     `outputs()`.  Errors raise ModelError with the model's text."""

@@ -1,4 +1,11 @@
-"""The FMUs as any FMI tool sees them: model descriptions, a C host, lifecycle, bad input."""
+"""The FMUs as any FMI tool sees them: model descriptions, a C host, lifecycle, bad input.
+
+Each test that takes `fmus` runs on both kinds of FMU: the Python FMUs (PythonFMU) and
+their native C twins (the same file names, <Block>.fmu); where the two differ on purpose
+the test says so for that kind.  What only the Python FMUs have (PythonFMU's exit
+destructor, the shim's pooled instances, the system SSP) is tested on them alone; what
+only the twins have (sources, symbols, comparisons with the Python FMU) is in
+tests/test_native_fmi.py."""
 
 import math
 import os
@@ -21,9 +28,22 @@ from maglev_cosim.cosim.master import Simulation
 from maglev_cosim.ems.system import INTERFACES as BLOCKS
 from maglev_cosim.errors import CosimError, FmuError
 from maglev_cosim.model import units
+from tests.helpers import bits, run_fmu
 
 HERE = Path(__file__).resolve().parent
 BLOCK_NAMES = list(BLOCKS)
+
+
+@pytest.fixture(params=["python", "native"])
+def kind(request):
+    """Which FMUs a shared test runs on (a test may parametrize `kind` itself)."""
+    return request.param
+
+
+@pytest.fixture()
+def fmus(request, kind):
+    """The folder of that kind's FMUs: `fmu_dir` or `native_dir` (conftest.py)."""
+    return request.getfixturevalue("fmu_dir" if kind == "python" else "native_dir")
 
 
 def md(fmu_dir, block):
@@ -33,13 +53,13 @@ def md(fmu_dir, block):
 
 # ------------------------------------------------------------ model descriptions
 @pytest.mark.parametrize("block", BLOCK_NAMES)
-def test_validate_fmu_finds_nothing(fmu_dir, block):
-    assert validate_fmu(str(fmu_dir / f"{block}.fmu")) == []
+def test_validate_fmu_finds_nothing(fmus, block):
+    assert validate_fmu(str(fmus / f"{block}.fmu")) == []
 
 
 @pytest.mark.parametrize("block", BLOCK_NAMES)
-def test_units_descriptions_ranges_and_structure(fmu_dir, block):
-    root = md(fmu_dir, block)
+def test_units_descriptions_ranges_and_structure(fmus, block):
+    root = md(fmus, block)
     defs = {u.get("name"): u.find("BaseUnit").attrib for u in root.find("UnitDefinitions")}
     for name, base in defs.items():
         assert {k: int(v) for k, v in base.items()} == units.base_units(name)
@@ -69,7 +89,7 @@ def test_units_descriptions_ranges_and_structure(fmu_dir, block):
     assert cs["canGetAndSetFMUstate"] == "true" and cs["canSerializeFMUstate"] == "true"
     de = root.find("DefaultExperiment")
     assert float(de.get("stepSize")) == BLOCKS[block].default_step
-    assert md(fmu_dir, "Plant").find(".//ScalarVariable[@name='M']/Real").get("min") == "0.0"
+    assert md(fmus, "Plant").find(".//ScalarVariable[@name='M']/Real").get("min") == "0.0"
 
 
 WARMUP = {
@@ -81,12 +101,12 @@ WARMUP = {
 
 
 @pytest.mark.parametrize("block", BLOCK_NAMES)
-def test_declared_dependencies_are_what_the_code_does(fmu_dir, block):
+def test_declared_dependencies_are_what_the_code_does(fmus, block):
     """Change each input alone, read every output without a doStep: exactly the outputs
     declared to depend on it change."""
     itf = BLOCKS[block]
     start, inputs = WARMUP[block]
-    inst = Fmu(fmu_dir / f"{block}.fmu").instantiate("deps")
+    inst = Fmu(fmus / f"{block}.fmu").instantiate("deps")
     outs = [v.name for v in itf.outputs]
     try:
         inst.setup(start_values=start, inputs=inputs)
@@ -154,21 +174,22 @@ def host_script(block, n_steps, seed, instances=1, start=None):
 
 
 def python_run(fmu_path, block, start, seq):
-    from tests.helpers import run_fmu
-
     outs = [v.name for v in BLOCKS[block].outputs if v.type == "Real"]
     return run_fmu(fmu_path, block, seq, BLOCKS[block].default_step, start, names=outs)
 
 
 @pytest.mark.parametrize("block, start", [(b, None) for b in BLOCK_NAMES]
                          + [("Controller", {"structure": 1})])  # two degrees of freedom
-def test_c_host_runs_each_fmu_like_python(fmu_dir, c_host, tmp_path, block, start):
-    fmu_path = fmu_dir / f"{block}.fmu"
+def test_c_host_runs_each_fmu_like_the_python_fmu(fmus, kind, fmu_dir, c_host, tmp_path, block,
+                                                  start):
+    """Two instances in one C process, then fmi2Reset: the numbers of the Python FMU
+    stepped by FMPy in this process."""
+    fmu_path = fmus / f"{block}.fmu"
     unzip = extract(str(fmu_path), str(tmp_path / "fmu"))
-    guid = md(fmu_dir, block).get("guid")
+    guid = md(fmus, block).get("guid")
     text, start, seq = host_script(block, 300, seed=11, instances=2, start=start)
     script = tmp_path / "script.txt"
-    script.write_text(text)
+    script.write_text(text + "X\n")  # and fmi2Reset at the end
     proc = subprocess.run([str(c_host), unzip, block, guid, str(script)], env=clean_env(),
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
@@ -177,24 +198,31 @@ def test_c_host_runs_each_fmu_like_python(fmu_dir, c_host, tmp_path, block, star
         if line[:1].isdigit():
             k, *vals = line.split()
             rows[int(k)].append([float(x) for x in vals[1:]])
-    want = python_run(fmu_path, block, start, seq)
+    want = python_run(fmu_dir / f"{block}.fmu", block, start, seq)
     assert len(rows[0]) == len(want) == 300
     for got in (rows[0], rows[1]):  # two instances in the C process, independent
-        for a, b in zip(got, want, strict=True):
-            assert max(abs(x - y) for x, y in zip(a, b, strict=True)) <= 1e-12
+        if kind == "native":  # no Python in the C process: the twin, bit for bit
+            assert [bits(r) for r in got] == [bits(r) for r in want]
+        else:  # the Python FMU there runs on the libpython the shim loads, not this one's
+            for a, b in zip(got, want, strict=True):
+                assert max(abs(x - y) for x, y in zip(a, b, strict=True)) <= 1e-12
 
 
-def test_c_host_sees_fmi2error_and_the_message(fmu_dir, c_host, tmp_path):
-    unzip = extract(str(fmu_dir / "Plant.fmu"), str(tmp_path / "fmu"))
-    guid = md(fmu_dir, "Plant").get("guid")
-    vr = {v.name: k for k, v in enumerate(BLOCKS["Plant"].variables)}
+@pytest.mark.parametrize("block, name, out, said", [
+    ("Plant", "M", "z", "Plant: M = -3.0 must be > 0.0 kg"),
+    ("CurrentLoop", "Kp", "v[1]", "CurrentLoop: Kp = -3.0 must be > 0.0 V/A")])
+def test_c_host_sees_fmi2error_and_the_message(fmus, c_host, tmp_path, block, name, out, said):
+    unzip = extract(str(fmus / f"{block}.fmu"), str(tmp_path / "fmu"))
+    guid = md(fmus, block).get("guid")
+    vr = {v.name: k for k, v in enumerate(BLOCKS[block].variables)}
     script = tmp_path / "s.txt"
-    script.write_text(f"P {vr['M']} -3.0\nI\nO {vr['z']}\nS 0.0 5e-05\n")
-    proc = subprocess.run([str(c_host), unzip, "Plant", guid, str(script)], env=clean_env(),
+    script.write_text(f"P {vr[name]} -3.0\nI\nO {vr[out]}\nS 0.0 5e-05\n")
+    proc = subprocess.run([str(c_host), unzip, block, guid, str(script)], env=clean_env(),
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 1
     assert "status setReal 3" in proc.stdout
-    assert "M = -3.0 must be > 0.0 kg" in proc.stdout
+    assert f"log 3 {said}" in proc.stdout
+    assert "status doStep 3" in proc.stdout
 
 
 # ---------------------------------------------------------------- lifecycle
@@ -208,14 +236,12 @@ def run_steps(inst, block, n, start_time=0.0):
     return rows
 
 
-@pytest.mark.parametrize("kind", ["python", "native"])
 @pytest.mark.parametrize("block", BLOCK_NAMES)
-def test_time_is_the_communication_time_and_cannot_be_set(request, kind, block):
+def test_time_is_the_communication_time_and_cannot_be_set(fmus, block):
     """The independent variable `time`: the start time until the first step (also in
     initialization mode), then each step's end, also after restoring a state; setting
     it is an fmi2Error, as for an output."""
-    folder = request.getfixturevalue("fmu_dir" if kind == "python" else "native_dir")
-    inst = Fmu(folder / f"{block}.fmu").instantiate("time", logging=True)
+    inst = Fmu(fmus / f"{block}.fmu").instantiate("time", logging=True)
     dt, t = BLOCKS[block].default_step, 0.0123
     try:
         inst.setup_experiment(t)
@@ -245,8 +271,8 @@ def test_time_is_the_communication_time_and_cannot_be_set(request, kind, block):
 
 
 @pytest.mark.parametrize("block", BLOCK_NAMES)
-def test_two_instances_are_independent(fmu_dir, block):
-    fmu = Fmu(fmu_dir / f"{block}.fmu")
+def test_two_instances_are_independent(fmus, block):
+    fmu = Fmu(fmus / f"{block}.fmu")
     start, inputs = WARMUP[block]
     a, b = fmu.instantiate("a"), fmu.instantiate("b")
     try:
@@ -270,9 +296,9 @@ def test_two_instances_are_independent(fmu_dir, block):
 
 
 @pytest.mark.parametrize("block", BLOCK_NAMES)
-def test_reset_then_rerun_is_bit_identical(fmu_dir, block):
+def test_reset_then_rerun_is_bit_identical(fmus, block):
     start, inputs = WARMUP[block]
-    inst = Fmu(fmu_dir / f"{block}.fmu").instantiate("r")
+    inst = Fmu(fmus / f"{block}.fmu").instantiate("r")
     try:
         inst.setup(start_values=start, inputs=inputs)
         first = run_steps(inst, block, 60)
@@ -284,10 +310,10 @@ def test_reset_then_rerun_is_bit_identical(fmu_dir, block):
 
 
 @pytest.mark.parametrize("block", BLOCK_NAMES)
-def test_fmu_state_restore_and_serialization_reproduce_the_run(fmu_dir, block):
+def test_fmu_state_restore_and_serialization_reproduce_the_run(fmus, block):
     start, inputs = WARMUP[block]
     dt = BLOCKS[block].default_step
-    inst = Fmu(fmu_dir / f"{block}.fmu").instantiate("s")
+    inst = Fmu(fmus / f"{block}.fmu").instantiate("s")
     try:
         inst.setup(start_values=start, inputs=inputs)
         run_steps(inst, block, 37)  # mid-sample for the controller
@@ -301,8 +327,27 @@ def test_fmu_state_restore_and_serialization_reproduce_the_run(fmu_dir, block):
         assert run_steps(inst, block, 50, 37 * dt) == after
         inst.slave.freeFMUstate(state)
         inst.slave.freeFMUstate(restored)
+        assert state.value is None and restored.value is None  # FMI 2.0: freed are NULL
     finally:
         inst.free()
+
+
+@pytest.mark.parametrize("block", BLOCK_NAMES)
+def test_a_serialized_state_moves_to_another_instance(fmus, block):
+    start, inputs = WARMUP[block]
+    dt = BLOCKS[block].default_step
+    fmu = Fmu(fmus / f"{block}.fmu")
+    a, b = fmu.instantiate("a"), fmu.instantiate("b")
+    try:
+        a.setup(start_values=start, inputs=inputs)
+        run_steps(a, block, 23)
+        blob = a.slave.serializeFMUstate(a.slave.getFMUstate())
+        b.setup()
+        b.slave.setFMUstate(b.slave.deSerializeFMUstate(blob))
+        assert run_steps(b, block, 30, 23 * dt) == run_steps(a, block, 30, 23 * dt)
+    finally:
+        a.free()
+        b.free()
 
 
 MEMORY_SCRIPT = textwrap.dedent("""
@@ -337,15 +382,18 @@ MEMORY_SCRIPT = textwrap.dedent("""
 """)
 
 
-@pytest.mark.slow
+@pytest.mark.parametrize("kind, most_kb", [
+    pytest.param("python", 1.0, marks=pytest.mark.slow),  # an interpreter's allocations
+    ("native", 0.05),  # i.e. nothing: RSS moves in 4 kB pages (one instance > 2 kB)
+])
 @pytest.mark.parametrize("block", BLOCK_NAMES)
-def test_500_instantiations_grow_memory_by_under_1kb_each(fmu_dir, block):
-    proc = subprocess.run([sys.executable, "-c", MEMORY_SCRIPT, str(fmu_dir / f"{block}.fmu"),
+def test_500_instantiations_leave_memory_flat(fmus, kind, most_kb, block):
+    proc = subprocess.run([sys.executable, "-c", MEMORY_SCRIPT, str(fmus / f"{block}.fmu"),
                            block], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     growth_kb = float(proc.stdout.split()[-1])
-    print(f"{block}: {growth_kb:.3f} kB per instantiate/free cycle")
-    assert growth_kb <= 1.0
+    print(f"{kind} {block}: {growth_kb:.3f} kB per instantiate/free cycle")
+    assert growth_kb <= most_kb
 
 
 EXIT_SCRIPT = textwrap.dedent("""
@@ -400,9 +448,6 @@ def refused(fmu_dir, block, start=None, inputs=None, steps=((0.0, None),), match
         inst.free()
 
 
-
-
-
 @pytest.mark.parametrize("block, name, value, match", [
     ("Plant", "M", 0.0, r"Plant: M = 0.0 must be > 0.0 kg"),
     ("Plant", "M", -200.0, r"Plant: M = -200.0 must be > 0.0 kg"),
@@ -413,49 +458,52 @@ def refused(fmu_dir, block, start=None, inputs=None, steps=((0.0, None),), match
     ("Controller", "Ts", 0.0, r"Controller: Ts = 0.0 must be > 0.0 s"),
     ("CurrentLoop", "Kp", -168.0, r"CurrentLoop: Kp = -168.0 must be > 0.0 V/A"),
     ("CurrentLoop", "V_max", math.nan, r"CurrentLoop: V_max = nan is not finite"),
+    ("Controller", "structure", 2, r"Controller: structure = 2 must be <= 1"),
 ])
-def test_parameter_out_of_range_is_fmi2error(fmu_dir, block, name, value, match):
-    assert refused(fmu_dir, block, start={name: value}, match=match) == 3
+def test_parameter_out_of_range_is_fmi2error(fmus, block, name, value, match):
+    assert refused(fmus, block, start={name: value}, match=match) == 3
 
 
-def test_catcher_not_below_landing_gap_is_fmi2error(fmu_dir):
-    status = refused(fmu_dir, "Plant", start={"gap_min": 0.02},
+def test_catcher_not_below_landing_gap_is_fmi2error(fmus):
+    status = refused(fmus, "Plant", start={"gap_min": 0.02},
                      match=r"Plant: gap_min = 0.02 must be below gap_land = 0.011 m")
     assert status == 3
 
 
 @pytest.mark.parametrize("block, name", [("Plant", "v[2]"), ("Plant", "rail[4]"),
                                          ("Controller", "gap[1]"), ("CurrentLoop", "i[3]")])
-def test_non_finite_input_is_fmi2error(fmu_dir, block, name):
-    status = refused(fmu_dir, block, inputs={name: math.nan},
+def test_non_finite_input_is_fmi2error(fmus, block, name):
+    status = refused(fmus, block, inputs={name: math.nan},
                      match=rf"{block}: input {re.escape(name)} = nan is not finite")
     assert status == 3
 
 
 @pytest.mark.parametrize("block", BLOCK_NAMES)
-def test_step_size_not_positive_is_fmi2error(fmu_dir, block):
+def test_step_size_not_positive_is_fmi2error(fmus, block):
     for dt in (0.0, -5e-5):
-        assert refused(fmu_dir, block, steps=((0.0, dt),),
+        assert refused(fmus, block, steps=((0.0, dt),),
                        match=rf"{block}: step size {dt!r} s must be positive") == 3
 
 
 @pytest.mark.parametrize("block", BLOCK_NAMES)
-def test_do_step_at_the_wrong_communication_point_is_fmi2error(fmu_dir, block):
+def test_do_step_at_the_wrong_communication_point_is_fmi2error(fmus, block):
     dt = BLOCKS[block].default_step
-    status = refused(fmu_dir, block, steps=((0.0, dt), (3 * dt, dt)),
+    status = refused(fmus, block, steps=((0.0, dt), (3 * dt, dt)),
                      match=rf"{block}: doStep at t = {3 * dt!r} s, but the FMU is at t = "
                            rf"{dt!r} s")
     assert status == 3
 
 
-def test_fixed_parameter_cannot_change_during_a_run(fmu_dir):
-    inst = Fmu(fmu_dir / "Plant.fmu").instantiate("fixed", logging=True)
+@pytest.mark.parametrize("block, name, value", [("Plant", "M", 150.0),
+                                                ("CurrentLoop", "Ts", 1e-4)])
+def test_fixed_parameter_cannot_change_during_a_run(fmus, block, name, value):
+    inst = Fmu(fmus / f"{block}.fmu").instantiate("fixed", logging=True)
     try:
         inst.setup()
         with pytest.raises(FmuError) as err:
-            inst.set({"M": 150.0})
+            inst.set({name: value})
         assert err.value.status == 3
-        assert "Plant: M = 150.0 is a fixed parameter" in " ".join(inst.messages)
+        assert f"{block}: {name} = {value!r} is a fixed parameter" in " ".join(inst.messages)
     finally:
         inst.free()
 
@@ -469,16 +517,17 @@ def test_orchestrator_names_component_variable_and_value(system_ssp):
 
 
 @pytest.mark.parametrize("block", BLOCK_NAMES)
-def test_step_too_large_is_refused_quickly(fmu_dir, block):
-    status = refused(fmu_dir, block, steps=((0.0, 1e6),), match=rf"{block}: step size 1000000.0")
+def test_step_too_large_is_refused_quickly(fmus, block):
+    status = refused(fmus, block, steps=((0.0, 1e6),), match=rf"{block}: step size 1000000.0")
     assert status == 3
 
 
-def test_do_step_before_initialization_is_fmi2error(fmu_dir):
-    inst = Fmu(fmu_dir / "Controller.fmu").instantiate("early", logging=True)
+@pytest.mark.parametrize("block", BLOCK_NAMES)
+def test_do_step_before_initialization_is_fmi2error(fmus, block):
+    inst = Fmu(fmus / f"{block}.fmu").instantiate("early", logging=True)
     try:
         with pytest.raises(FmuError) as err:
-            inst.step(0.0, 2e-4)
+            inst.step(0.0, BLOCKS[block].default_step)
         assert err.value.status == 3
         assert "doStep before fmi2ExitInitializationMode" in " ".join(inst.messages)
     finally:
@@ -486,27 +535,32 @@ def test_do_step_before_initialization_is_fmi2error(fmu_dir):
 
 
 # ------------------------------------------------- regressions from review
-def test_set_fmu_state_recovers_from_an_error(fmu_dir):
-    inst = Fmu(fmu_dir / "Plant.fmu").instantiate("recover", logging=True)
+@pytest.mark.parametrize("block, start, inputs", [
+    ("Plant", {"z0": 8e-3}, {"v[1]": 30.0}), *[(b, *WARMUP[b]) for b in BLOCK_NAMES]])
+def test_set_fmu_state_recovers_from_an_error(fmus, block, start, inputs):
+    dt = BLOCKS[block].default_step
+    inst = Fmu(fmus / f"{block}.fmu").instantiate("recover", logging=True)
     try:
-        inst.setup(start_values={"z0": 8e-3}, inputs={"v[1]": 30.0})
-        run_steps(inst, "Plant", 10)
+        inst.setup(start_values=start, inputs=inputs)
+        run_steps(inst, block, 10)
         state = inst.slave.getFMUstate()
-        want = run_steps(inst, "Plant", 10, 10 * 5e-5)
+        want = run_steps(inst, block, 10, 10 * dt)
         inst.slave.setFMUstate(state)
         with pytest.raises(FmuError):
-            inst.step(10 * 5e-5, 1e6)  # refused: too large
+            inst.step(10 * dt, 1e6)  # refused: too large
+        with pytest.raises(FmuError, match="not stepping after an error"):
+            inst.step(10 * dt, dt)
         inst.slave.setFMUstate(state)
         inst.failed = False
-        assert run_steps(inst, "Plant", 10, 10 * 5e-5) == want
+        assert run_steps(inst, block, 10, 10 * dt) == want
         inst.slave.freeFMUstate(state)
         assert state.value is None  # FMI 2.0: freed states are NULL
     finally:
         inst.free()
 
 
-def test_boolean_and_string_calls_are_errors_not_fatal(fmu_dir):
-    inst = Fmu(fmu_dir / "CurrentLoop.fmu").instantiate("types", logging=True)
+def test_boolean_and_string_calls_are_errors_not_fatal(fmus):
+    inst = Fmu(fmus / "CurrentLoop.fmu").instantiate("types", logging=True)
     try:
         inst.setup()
         for call in (lambda: inst.slave.getBoolean([0]), lambda: inst.slave.getString([1]),
@@ -514,7 +568,7 @@ def test_boolean_and_string_calls_are_errors_not_fatal(fmu_dir):
                      lambda: inst.slave.setString([1], ["x"])):
             with pytest.raises(Exception, match="status 3"):
                 call()
-        assert "is not a Boolean variable" in " ".join(inst.messages)
+        assert "CurrentLoop: value reference 0 is not a Boolean variable" in inst.messages
         # still alive: get works, and a reset clears the error
         inst.slave.reset()
         inst.setup()
@@ -524,20 +578,23 @@ def test_boolean_and_string_calls_are_errors_not_fatal(fmu_dir):
         inst.free()
 
 
-def test_sampled_block_starts_at_the_start_time(fmu_dir):
+@pytest.mark.parametrize("block, inputs", [
+    ("Controller", {f"gap[{n}]": 6e-3 for n in range(1, 5)}),
+    ("CurrentLoop", {f"i_ref[{n}]": 3.0 for n in range(1, 5)})])
+def test_sampled_block_starts_at_the_start_time(fmus, block, inputs):
     def run(t0):
-        inst = Fmu(fmu_dir / "Controller.fmu").instantiate(f"t{t0}")
+        inst = Fmu(fmus / f"{block}.fmu").instantiate(f"t{t0}")
         try:
-            inst.setup(start_time=t0, inputs={f"gap[{n}]": 6e-3 for n in range(1, 5)})
-            return run_steps(inst, "Controller", 12, t0)
+            inst.setup(start_time=t0, inputs=inputs)
+            return run_steps(inst, block, 12, t0)
         finally:
             inst.free()
 
     assert run(1.0) == run(0.0)
 
 
-def test_outputs_in_initialization_mode_follow_the_inputs(fmu_dir):
-    inst = Fmu(fmu_dir / "Controller.fmu").instantiate("initmode")
+def test_outputs_in_initialization_mode_follow_the_inputs(fmus):
+    inst = Fmu(fmus / "Controller.fmu").instantiate("initmode")
     try:
         inst.slave.setupExperiment(startTime=0.0)
         inst.slave.enterInitializationMode()

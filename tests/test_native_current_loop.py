@@ -12,7 +12,7 @@ from maglev_cosim.model.current_loop import CurrentLoop
 from maglev_cosim.model.current_loop_interface import CURRENT_LOOP
 from maglev_cosim.model.declaration import INPUT, OUTPUT, BlockInterface, Variable, param
 from maglev_cosim.model.sampling import MAX_SAMPLES, SampledBlock
-from tests.native_models import NativeModel, compile_model
+from tests.native_models import NativeModel, compile_model, step_both
 
 TS = CURRENT_LOOP["Ts"].start
 
@@ -50,19 +50,6 @@ def set_inputs(models, rnd, itf=CURRENT_LOOP):
         x = rnd.uniform(-5.0, 30.0) if v.unit == "A" else rnd.uniform(-3.0, 3.0)
         for m in models:
             m.u[k] = x
-
-
-def step_both(py, c, t, dt):
-    """One step of each; both fail with the same text or neither does."""
-    err = []
-    for m in (py, c):
-        try:
-            m.step(t, dt)
-            err.append(None)
-        except ModelError as exc:
-            err.append(str(exc))
-    assert err[0] == err[1]
-    return err[0]
 
 
 @pytest.mark.parametrize("seed", range(6))

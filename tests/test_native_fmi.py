@@ -1,11 +1,18 @@
 """The native twins (fmi/native/fmi2_layer.c over each block's C model) as FMI tools see
-them, and against the Python FMUs: the same model description, the same lifecycle, the
-same statuses and messages call for call, the same numbers bit for bit."""
+them, and against the Python FMUs: the same model description, the same statuses and
+messages call for call, the same numbers bit for bit.
+
+The lifecycle and bad-input tests they share with the Python FMUs (validation, instances,
+reset, states, refusals, the C host, memory) are tests/test_fmi.py's, run there on both
+kinds (its `fmus` fixture).  Here: what only the twins have (sources and their rebuild,
+exported symbols, the host's allocator, the serialized state's layout) and the
+comparisons with the Python FMU.  A foreign or damaged state blob is also the twins'
+alone: they refuse it with fmi2Error and go on, where a Python FMU fails with fmi2Fatal
+(PythonFMU's fmi2DeSerializeFMUstate raises on it) and is dead after it."""
 
 import ctypes
 import math
 import random
-import re
 import shutil
 import struct
 import subprocess
@@ -16,13 +23,12 @@ from pathlib import Path
 
 import pytest
 from fmpy import extract
-from fmpy.validation import validate_fmu
 
 from maglev_cosim.cosim.fmu import Fmu
 from maglev_cosim.ems.system import INTERFACES as BLOCKS
-from maglev_cosim.errors import BuildError, FmuError
-from tests.helpers import input_sequence, run_fmu
-from tests.test_fmi import MEMORY_SCRIPT, WARMUP, clean_env, host_script, refused, run_steps
+from maglev_cosim.errors import BuildError
+from tests.helpers import bits, input_sequence, run_fmu
+from tests.test_fmi import WARMUP
 
 HERE = Path(__file__).resolve().parent
 BLOCK_NAMES = list(BLOCKS)
@@ -46,15 +52,17 @@ def md(path):
         return ET.fromstring(z.read("modelDescription.xml"))
 
 
-def bits(values):
-    return [float(x).hex() if isinstance(x, float) else x for x in values]
+def serialized_state(path, name):
+    """A new instance's state after setup, serialized."""
+    inst = Fmu(path).instantiate(name)
+    try:
+        inst.setup()
+        return inst.slave.serializeFMUstate(inst.slave.getFMUstate())
+    finally:
+        inst.free()
 
 
 # ------------------------------------------------------------ the archive
-def test_validate_fmu_finds_nothing(native_dir, block):
-    assert validate_fmu(str(native_dir / f"{block}.fmu")) == []
-
-
 def test_model_description_is_the_python_fmus_but_guid_tool_and_sources(native_dir, fmu_dir,
                                                                         block):
     native, python = md(native_dir / f"{block}.fmu"), md(fmu_dir / f"{block}.fmu")
@@ -439,101 +447,19 @@ def test_statuses_values_and_messages_are_the_python_fmus_call_for_call(native_d
         assert a == b, op
 
 
-# ------------------------------------------------------- tests/test_fmi.py's, native
-def test_two_instances_are_independent(native_dir, block):
-    fmu = Fmu(native_dir / f"{block}.fmu")
-    start, inputs = WARMUP[block]
-    a, b = fmu.instantiate("a"), fmu.instantiate("b")
-    try:
-        a.setup(start_values=start, inputs=inputs)
-        b.setup(start_values=start, inputs={k: v * 1.1 for k, v in inputs.items()})
-        ra, rb = [], []
-        for k in range(40):  # interleaved
-            ra += run_steps(a, block, 1, k * BLOCKS[block].default_step)
-            rb += run_steps(b, block, 1, k * BLOCKS[block].default_step)
-    finally:
-        a.free()
-        b.free()
-    solo = fmu.instantiate("solo")
-    try:
-        solo.setup(start_values=start, inputs=inputs)
-        assert run_steps(solo, block, 40) == ra
-    finally:
-        solo.free()
-    assert ra != rb
-
-
-def test_reset_then_rerun_is_bit_identical(native_dir, block):
-    start, inputs = WARMUP[block]
-    inst = Fmu(native_dir / f"{block}.fmu").instantiate("r")
-    try:
-        inst.setup(start_values=start, inputs=inputs)
-        first = run_steps(inst, block, 60)
-        inst.slave.reset()
-        inst.setup(start_values=start, inputs=inputs)
-        assert run_steps(inst, block, 60) == first
-    finally:
-        inst.free()
-
-
-def test_fmu_state_restore_and_serialization_reproduce_the_run(native_dir, block):
-    start, inputs = WARMUP[block]
-    dt = BLOCKS[block].default_step
-    inst = Fmu(native_dir / f"{block}.fmu").instantiate("s")
-    try:
-        inst.setup(start_values=start, inputs=inputs)
-        run_steps(inst, block, 37)
-        state = inst.slave.getFMUstate()
-        blob = inst.slave.serializeFMUstate(state)
-        after = run_steps(inst, block, 50, 37 * dt)
-        inst.slave.setFMUstate(state)
-        assert run_steps(inst, block, 50, 37 * dt) == after
-        restored = inst.slave.deSerializeFMUstate(blob)
-        inst.slave.setFMUstate(restored)
-        assert run_steps(inst, block, 50, 37 * dt) == after
-        inst.slave.freeFMUstate(state)
-        inst.slave.freeFMUstate(restored)
-        assert state.value is None and restored.value is None
-    finally:
-        inst.free()
-
-
-def test_a_serialized_state_moves_to_another_instance(native_dir, block):
-    start, inputs = WARMUP[block]
-    dt = BLOCKS[block].default_step
-    fmu = Fmu(native_dir / f"{block}.fmu")
-    a, b = fmu.instantiate("a"), fmu.instantiate("b")
-    try:
-        a.setup(start_values=start, inputs=inputs)
-        run_steps(a, block, 23)
-        blob = a.slave.serializeFMUstate(a.slave.getFMUstate())
-        b.setup()
-        b.slave.setFMUstate(b.slave.deSerializeFMUstate(blob))
-        assert run_steps(b, block, 30, 23 * dt) == run_steps(a, block, 30, 23 * dt)
-    finally:
-        a.free()
-        b.free()
-
-
+# ------------------------------------------------------- the twins' own state handling
 def test_foreign_and_damaged_states_are_refused(native_dir, fmu_dir, block):
     inst = Fmu(native_dir / f"{block}.fmu").instantiate("foreign", logging=True)
     other = Fmu(native_dir / f"{block}.fmu").instantiate("other")
-    py = Fmu(fmu_dir / f"{block}.fmu").instantiate("py")
     try:
         inst.setup()
         other.setup()
-        py.setup()
         good = inst.slave.serializeFMUstate(inst.slave.getFMUstate())
-        blobs = [py.slave.serializeFMUstate(py.slave.getFMUstate()), good[:-1], good + b"x",
+        blobs = [serialized_state(fmu_dir / f"{block}.fmu", "py"), good[:-1], good + b"x",
                  b"\0" * len(good), bytes([good[0] ^ 1]) + good[1:]]
         for name in BLOCK_NAMES:  # another native FMU's state, padded to this size
             if name != block and (native_dir / f"{name}.fmu").exists():
-                o = Fmu(native_dir / f"{name}.fmu").instantiate("o")
-                try:
-                    o.setup()
-                    theirs = o.slave.serializeFMUstate(o.slave.getFMUstate())
-                finally:
-                    o.free()
+                theirs = serialized_state(native_dir / f"{name}.fmu", "o")
                 blobs.append((theirs + b"\0" * len(good))[:len(good)])
         for blob in blobs:
             with pytest.raises(Exception, match="status 3"):
@@ -549,148 +475,6 @@ def test_foreign_and_damaged_states_are_refused(native_dir, fmu_dir, block):
     finally:
         inst.free()
         other.free()
-        py.free()
-
-
-@pytest.mark.parametrize("name, value, match", [
-    ("M", 0.0, r"Plant: M = 0.0 must be > 0.0 kg"),
-    ("J_alpha", math.nan, r"Plant: J_alpha = nan is not finite"),
-    ("Kp_z", -1.0, r"Controller: Kp_z = -1.0 must be >= 0.0"),
-    ("Ts", 0.0, r"Controller: Ts = 0.0 must be > 0.0 s"),
-    ("Kp", -168.0, r"CurrentLoop: Kp = -168.0 must be > 0.0 V/A"),
-    ("V_max", math.nan, r"CurrentLoop: V_max = nan is not finite"),
-    ("structure", 2, r"Controller: structure = 2 must be <= 1"),
-])
-def test_parameter_out_of_range_is_fmi2error(native_dir, name, value, match):
-    owner = match.split(":")[0]
-    need(native_dir, owner)
-    assert refused(native_dir, owner, start={name: value}, match=match) == 3
-
-
-def test_catcher_not_below_landing_gap_is_fmi2error(native_dir):
-    need(native_dir, "Plant")
-    status = refused(native_dir, "Plant", start={"gap_min": 0.02},
-                     match=r"Plant: gap_min = 0.02 must be below gap_land = 0.011 m")
-    assert status == 3
-
-
-@pytest.mark.parametrize("owner, name", [("Plant", "v[2]"), ("Controller", "gap[1]"),
-                                         ("CurrentLoop", "i[3]")])
-def test_non_finite_input_is_fmi2error(native_dir, owner, name):
-    need(native_dir, owner)
-    status = refused(native_dir, owner, inputs={name: math.nan},
-                     match=rf"{owner}: input {re.escape(name)} = nan is not finite")
-    assert status == 3
-
-
-def test_step_size_not_positive_is_fmi2error(native_dir, block):
-    for dt in (0.0, -5e-5):
-        assert refused(native_dir, block, steps=((0.0, dt),),
-                       match=rf"{block}: step size {dt!r} s must be positive") == 3
-
-
-def test_step_too_large_is_refused_quickly(native_dir, block):
-    assert refused(native_dir, block, steps=((0.0, 1e6),),
-                   match=rf"{block}: step size 1000000.0") == 3
-
-
-def test_do_step_at_the_wrong_communication_point_is_fmi2error(native_dir, block):
-    dt = BLOCKS[block].default_step
-    status = refused(native_dir, block, steps=((0.0, dt), (3 * dt, dt)),
-                     match=rf"{block}: doStep at t = {3 * dt!r} s, but the FMU is at t = "
-                           rf"{dt!r} s")
-    assert status == 3
-
-
-def test_fixed_parameter_cannot_change_during_a_run(native_dir):
-    inst = Fmu(need(native_dir, "CurrentLoop")).instantiate("fixed", logging=True)
-    try:
-        inst.setup()
-        with pytest.raises(FmuError) as err:
-            inst.set({"Ts": 1e-4})
-        assert err.value.status == 3
-        assert "CurrentLoop: Ts = 0.0001 is a fixed parameter" in " ".join(inst.messages)
-    finally:
-        inst.free()
-
-
-def test_do_step_before_initialization_is_fmi2error(native_dir, block):
-    inst = Fmu(native_dir / f"{block}.fmu").instantiate("early", logging=True)
-    try:
-        with pytest.raises(FmuError) as err:
-            inst.step(0.0, BLOCKS[block].default_step)
-        assert err.value.status == 3
-        assert "doStep before fmi2ExitInitializationMode" in " ".join(inst.messages)
-    finally:
-        inst.free()
-
-
-def test_set_fmu_state_recovers_from_an_error(native_dir, block):
-    start, inputs = WARMUP[block]
-    dt = BLOCKS[block].default_step
-    inst = Fmu(native_dir / f"{block}.fmu").instantiate("recover", logging=True)
-    try:
-        inst.setup(start_values=start, inputs=inputs)
-        run_steps(inst, block, 10)
-        state = inst.slave.getFMUstate()
-        want = run_steps(inst, block, 10, 10 * dt)
-        inst.slave.setFMUstate(state)
-        with pytest.raises(FmuError):
-            inst.step(10 * dt, 1e6)
-        with pytest.raises(FmuError, match="not stepping after an error"):
-            inst.step(10 * dt, dt)
-        inst.slave.setFMUstate(state)
-        inst.failed = False
-        assert run_steps(inst, block, 10, 10 * dt) == want
-        inst.slave.freeFMUstate(state)
-        assert state.value is None
-    finally:
-        inst.free()
-
-
-def test_boolean_and_string_calls_are_errors_not_fatal(native_dir):
-    inst = Fmu(need(native_dir, "CurrentLoop")).instantiate("types", logging=True)
-    try:
-        inst.setup()
-        for call in (lambda: inst.slave.getBoolean([0]), lambda: inst.slave.getString([1]),
-                     lambda: inst.slave.setBoolean([0], [True]),
-                     lambda: inst.slave.setString([1], ["x"])):
-            with pytest.raises(Exception, match="status 3"):
-                call()
-        assert "CurrentLoop: value reference 0 is not a Boolean variable" in inst.messages
-        inst.slave.reset()
-        inst.setup()
-        assert inst.get(["v[1]"]) == [0.0]
-        inst.failed = False
-    finally:
-        inst.free()
-
-
-def test_sampled_block_starts_at_the_start_time(native_dir):
-    path = need(native_dir, "CurrentLoop")
-
-    def run(t0):
-        inst = Fmu(path).instantiate(f"t{t0}")
-        try:
-            inst.setup(start_time=t0, inputs={**{f"i_ref[{n}]": 3.0 for n in range(1, 5)}})
-            return run_steps(inst, "CurrentLoop", 12, t0)
-        finally:
-            inst.free()
-
-    assert run(1.0) == run(0.0)
-
-
-def test_outputs_in_initialization_mode_follow_the_inputs(native_dir):
-    inst = Fmu(need(native_dir, "Controller")).instantiate("initmode")
-    try:
-        inst.slave.setupExperiment(startTime=0.0)
-        inst.slave.enterInitializationMode()
-        inst.set({f"gap[{n}]": 5e-3 for n in range(1, 5)})
-        assert inst.get(["z_est"]) == [5e-3]
-        inst.slave.exitInitializationMode()
-        assert inst.get(["z_est"]) == [5e-3]
-    finally:
-        inst.free()
 
 
 def test_instantiate_refuses_a_wrong_guid_and_model_exchange(native_dir, block):
@@ -764,75 +548,8 @@ def test_every_allocation_goes_through_the_host_and_is_freed(native_dir, block):
     assert during >= 3 and after == 0
 
 
-def test_500_instantiations_leave_memory_flat(native_dir, block):
-    proc = subprocess.run([sys.executable, "-c", MEMORY_SCRIPT, str(native_dir / f"{block}.fmu"),
-                           block], capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr
-    growth_kb = float(proc.stdout.split()[-1])
-    print(f"native {block}: {growth_kb:.3f} kB per instantiate/free cycle")
-    assert growth_kb <= 0.05  # i.e. nothing: RSS moves in 4 kB pages (one instance > 2 kB)
-
-
-# ------------------------------------------------------------------ C host
-@pytest.fixture(scope="module")
-def c_host(tmp_path_factory):
-    gcc = shutil.which("gcc")
-    if gcc is None:
-        pytest.skip("gcc is needed for the C host")
-    import fmpy
-
-    exe = tmp_path_factory.mktemp("chost") / "fmu_host"
-    subprocess.run([gcc, "-O2", "-Wall", "-Wextra", "-Werror",
-                    f"-I{Path(fmpy.__file__).parent / 'c-code'}",
-                    str(HERE / "chost" / "fmu_host.c"), "-o", str(exe), "-ldl"], check=True)
-    return exe
-
-
-def test_c_host_runs_the_native_fmu_like_the_python_fmu(native_dir, fmu_dir, c_host, tmp_path,
-                                                        block):
-    path = native_dir / f"{block}.fmu"
-    unzip = extract(str(path), str(tmp_path / "fmu"))
-    text, start, seq = host_script(block, 300, seed=11, instances=2)
-    script = tmp_path / "script.txt"
-    script.write_text(text + "X\n")  # and fmi2Reset at the end
-    proc = subprocess.run([str(c_host), unzip, block, md(path).get("guid"), str(script)],
-                          env=clean_env(), capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
-    rows = {0: [], 1: []}
-    for line in proc.stdout.splitlines():
-        if line[:1].isdigit():
-            k, *vals = line.split()
-            rows[int(k)].append([float(x) for x in vals[1:]])
-    outs = [v.name for v in BLOCKS[block].outputs if v.type == "Real"]
-    want = run_fmu(fmu_dir / f"{block}.fmu", block, seq, BLOCKS[block].default_step, start,
-                   names=outs)
-    assert len(rows[0]) == len(want) == 300
-    for got in (rows[0], rows[1]):  # two instances in one C process, independent
-        assert [bits(r) for r in got] == [bits(r) for r in want]
-
-
-def test_c_host_sees_fmi2error_and_the_message(native_dir, c_host, tmp_path):
-    path = need(native_dir, "CurrentLoop")
-    unzip = extract(str(path), str(tmp_path / "fmu"))
-    vr = {v.name: k for k, v in enumerate(BLOCKS["CurrentLoop"].variables)}
-    script = tmp_path / "s.txt"
-    script.write_text(f"P {vr['Kp']} -3.0\nI\nO {vr['v[1]']}\nS 0.0 5e-05\n")
-    proc = subprocess.run([str(c_host), unzip, "CurrentLoop", md(path).get("guid"),
-                           str(script)], env=clean_env(), capture_output=True, text=True,
-                          timeout=60)
-    assert proc.returncode == 1
-    assert "status setReal 3" in proc.stdout
-    assert "log 3 CurrentLoop: Kp = -3.0 must be > 0.0 V/A" in proc.stdout
-    assert "status doStep 3" in proc.stdout
-
-
 def test_the_serialized_state_carries_the_guid(native_dir, block):
-    inst = Fmu(native_dir / f"{block}.fmu").instantiate("g")
-    try:
-        inst.setup()
-        blob = inst.slave.serializeFMUstate(inst.slave.getFMUstate())
-    finally:
-        inst.free()
+    blob = serialized_state(native_dir / f"{block}.fmu", "g")
     magic, = struct.unpack_from("<Q", blob)
     assert blob[8:8 + 36].decode() == md(native_dir / f"{block}.fmu").get("guid")
     assert magic == 0x4D474C5653544154

@@ -13,6 +13,7 @@ from maglev_cosim.errors import ModelError, ParameterError
 from maglev_cosim.model import params
 from maglev_cosim.model.plant import Plant
 from maglev_cosim.model.plant_interface import PLANT
+from tests import native_models
 from tests.native_models import NativeModel, compile_model
 
 SOURCES = ["plant.c", "contact.c", "sensors.c"]
@@ -52,16 +53,9 @@ def set_inputs(models, inputs):
 def step_both(py, c, t, dt):
     """One step of each: both fail with the same text or neither does; then every
     output is the same double."""
-    err = []
-    for m in (py, c):
-        try:
-            m.step(t, dt)
-            err.append(None)
-        except ModelError as exc:
-            err.append(str(exc))
-    assert err[0] == err[1]
+    err = native_models.step_both(py, c, t, dt)
     assert bits(c.outputs()) == bits(py.outputs()), f"t = {t!r}"
-    return err[0]
+    return err
 
 
 def run(py, c, schedule, dt=DT, t0=0.0, steps=None):
