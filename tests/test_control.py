@@ -5,7 +5,6 @@ import math
 
 import numpy as np
 import pytest
-from scipy.optimize import fsolve
 
 from maglev_cosim.ems import cli
 from maglev_cosim.ems import scenario as sc
@@ -187,12 +186,9 @@ def three_magnet_statics(m, x, y, dead=3, gap=5e-3):
     xs, ys = (-P["a"], -P["a"], P["a"], P["a"]), (P["b"], -P["b"], P["b"], -P["b"])
     live = [n for n in range(4) if n != dead]
 
-    def eqs(f):
-        return [sum(f) - (P["M"] + m) * g,
-                sum(ys[n] * fn for n, fn in zip(live, f, strict=True)) - m * g * y,
-                sum(xs[n] * fn for n, fn in zip(live, f, strict=True)) - m * g * x]
-
-    f = fsolve(eqs, [600.0] * 3, xtol=1e-14)
+    # the three forces carry the weight and its moments: linear in the forces
+    a = np.array([[1.0] * 3, [ys[n] for n in live], [xs[n] for n in live]])
+    f = np.linalg.solve(a, [(P["M"] + m) * g, m * g * y, m * g * x])
     out = [0.0] * 4
     for n, fn in zip(live, f, strict=True):
         out[n] = gap * math.sqrt(fn / k)
