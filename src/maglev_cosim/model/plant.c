@@ -34,9 +34,11 @@ typedef struct {
 static const VarName VAR_NAMES[] = {MODEL_VARIABLES(VAR_NAME)};
 
 struct Model {
+    /* set by model_init only: the parameters and what follows from them */
     double p[N_PARAMETERS];
     double k[4], xm[4], ym[4], l_leak, r, c_sat;
     double mass0[3][3];
+    /* what a step may change (save() copies from here) */
     int has_payload; /* self._payload is not None */
     double payload[3];
     double mass[3][3], minv[3][3], qg[3];
@@ -658,10 +660,14 @@ int model_outputs(Model *m, const double u[], double y[], char *why, size_t n) {
 }
 
 /* The model before a step, for a failed step to change nothing: bytewise (the padding
- * too), but without the random generators of ideal sensor banks, which never draw (2.5 kB
- * each, most of the model: copied at every step they would cost a third of it). */
+ * too), but without what no step writes: the parameters and the constants model_init
+ * derives from them (the fields before has_payload), and the random generators of ideal
+ * sensor banks, which never draw (2.5 kB each: copied at every step they would cost a
+ * third of the step). */
+#define SAVED_FROM offsetof(Model, has_payload)
 static void save(Model *to, const Model *from) {
-    memcpy(to, from, offsetof(Model, gap_sensors));
+    memcpy((char *)to + SAVED_FROM, (const char *)from + SAVED_FROM,
+           offsetof(Model, gap_sensors) - SAVED_FROM);
     const SensorBank *banks[2] = {&from->gap_sensors, &from->i_sensors};
     SensorBank *out[2] = {&to->gap_sensors, &to->i_sensors};
     for (int k = 0; k < 2; k++)
@@ -670,7 +676,7 @@ static void save(Model *to, const Model *from) {
 }
 
 static void restore(Model *m, const Model *saved) {
-    save(m, saved); /* (a bank's idealness is a parameter's: the same in both) */
+    save(m, saved); /* (what save left out is the same in both) */
 }
 
 int model_step(Model *m, const double u[], double t, double dt, char *why, size_t n) {
