@@ -225,3 +225,19 @@ def test_native_runs_the_native_twins_from_the_command_line(native_ssp, tmp_path
     assert "EMSVehicle-native.ssp" in summary
     assert cli.main([*args, "--ssp", str(native_ssp)]) == 2  # one or the other
     assert "give one of them" in capsys.readouterr().err
+
+
+def test_a_damaged_cached_loop_is_compiled_again(tmp_path):
+    import subprocess
+    import sys
+
+    env = {**os.environ, "MAGLEV_COSIM_CACHE": str(tmp_path)}
+    probe = [sys.executable, "-c", "from maglev_cosim.cosim import compiled; "
+             "print(compiled.available())"]
+    assert subprocess.run(probe, env=env, capture_output=True, text=True,
+                          check=True).stdout.strip() == "None"
+    (lib,) = tmp_path.glob("loop-*.so")
+    lib.write_bytes(b"not a shared library")  # e.g. a disk that filled up mid-copy
+    assert subprocess.run(probe, env=env, capture_output=True, text=True,
+                          check=True).stdout.strip() == "None"
+    assert lib.stat().st_size > 1000  # compiled again, in place of the damaged one

@@ -107,18 +107,25 @@ def _compile() -> ctypes.CDLL:
     digest = hashlib.sha256(SOURCE.read_bytes() + " ".join(FLAGS).encode()
                             + cc.encode()).hexdigest()[:16]
     lib = _cache_dir() / f"loop-{digest}.so"
-    if not lib.exists():
-        lib.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=".loop-", suffix=".so", dir=lib.parent)
-        os.close(fd)
-        try:
-            done = subprocess.run([cc, *FLAGS, str(SOURCE), "-o", tmp],
-                                  capture_output=True, text=True)
-            if done.returncode:
-                raise CosimError(f"compiling {SOURCE.name} failed: {done.stderr.strip()}")
-            os.replace(tmp, lib)  # another process may have done the same: either is fine
-        finally:
-            Path(tmp).unlink(missing_ok=True)
+    try:
+        return _load(lib)
+    except OSError:  # not there yet, or damaged: (re)compiled
+        pass
+    lib.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".loop-", suffix=".so", dir=lib.parent)
+    os.close(fd)
+    try:
+        done = subprocess.run([cc, *FLAGS, str(SOURCE), "-o", tmp], capture_output=True,
+                              text=True)
+        if done.returncode:
+            raise CosimError(f"compiling {SOURCE.name} failed: {done.stderr.strip()}")
+        os.replace(tmp, lib)  # another process may have done the same: either is fine
+    finally:
+        Path(tmp).unlink(missing_ok=True)
+    return _load(lib)
+
+
+def _load(lib: Path) -> ctypes.CDLL:
     dll = ctypes.CDLL(str(lib))
     dll.loop_run.restype = c_int
     dll.loop_run.argtypes = [POINTER(_Plan), c_void_p, POINTER(c_int64), c_int64, c_int64]
