@@ -62,3 +62,15 @@ def python_loop(monkeypatch) -> None:
     from maglev_cosim.cosim import compiled
 
     monkeypatch.setattr(compiled, "available", lambda: "the Python loop in this test")
+
+
+@pytest.fixture(scope="session")
+def lag(tmp_path_factory) -> Path:
+    """The plain-C Lag test FMU (tests/cfmu/lag.c), built once per session."""
+    import shutil
+
+    from tests.cfmu.build_lag import build_lag_fmu
+
+    if shutil.which("gcc") is None:
+        pytest.skip("gcc is needed to build the C test FMU")
+    return build_lag_fmu(tmp_path_factory.mktemp("lag"))

@@ -12,7 +12,6 @@ from maglev_cosim.cosim import compiled, result
 from maglev_cosim.cosim.master import MODES, RunFailed, RunInterrupted, Simulation
 from maglev_cosim.cosim.signals import Event, InputSignal, Noise, Signal, Sine, Step
 from maglev_cosim.errors import SettingsError
-from tests.cfmu.build_lag import build_lag_fmu
 from tests.ssp_cases.chain import write_chain
 
 pytestmark = pytest.mark.skipif(compiled.available() is not None,
@@ -35,13 +34,6 @@ def assert_same(a, b):
     assert a.steps == b.steps
     assert a.fmi_calls == b.fmi_calls
     assert a.complete == b.complete and a.time_reached == b.time_reached
-
-
-@pytest.fixture(scope="module")
-def lag(tmp_path_factory):
-    if shutil.which("gcc") is None:
-        pytest.skip("gcc is needed to build the C test FMU")
-    return build_lag_fmu(tmp_path_factory.mktemp("lag"))
 
 
 @pytest.fixture(scope="module")

@@ -128,8 +128,8 @@ def test_parked_controller_commands_nothing_and_lifts_on_command():
 
 
 class Runs:
-    def __init__(self, system_ssp):
-        self.ssp, self.cache = system_ssp, {}
+    def __init__(self, ssp):
+        self.ssp, self.cache = ssp, {}
 
     def __call__(self, name, engine="internal", **overrides):
         key = (name, engine, tuple(sorted(overrides.items())))
@@ -140,8 +140,10 @@ class Runs:
 
 
 @pytest.fixture(scope="module")
-def runs(system_ssp):
-    return Runs(system_ssp)
+def runs(native_ssp):
+    # the control behaviour on the native twins: the Python FMUs give the same results bit
+    # for bit over these scenarios (test_scenarios), and libcosim runs the twins 15x faster
+    return Runs(native_ssp)
 
 
 def onsets(d, n):
@@ -225,8 +227,8 @@ def test_two_dof_and_supervisor_run_alike_in_libcosim(runs, name, structure):
 
 
 @pytest.mark.slow
-def test_compare_writes_one_table_with_both_controllers(system_ssp, tmp_path):
-    rc = cli.main(["compare", "--scenarios", "lift", "--ssp", str(system_ssp),
+def test_compare_writes_one_table_with_both_controllers(native_ssp, tmp_path):
+    rc = cli.main(["compare", "--scenarios", "lift", "--ssp", str(native_ssp),
                    "--out", str(tmp_path)])
     assert rc == 0
     text = (tmp_path / "compare.md").read_text()

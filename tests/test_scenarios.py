@@ -177,9 +177,11 @@ def test_landing_and_lifting_scenarios_meet_their_limits(runs, name):
 @pytest.mark.slow
 @pytest.mark.engines
 @pytest.mark.parametrize("name", LIBRARY)
-def test_libcosim_runs_every_scenario_like_the_internal_master(runs, name):
+def test_libcosim_runs_every_scenario_like_the_internal_master(native_runs, name):
+    # on the native twins, which give the Python FMUs' results bit for bit (above) and
+    # run in libcosim 15 times faster; test_cosim runs the Python FMUs in libcosim
     pytest.importorskip("libcosimpy")
-    a, b = runs(name).result.data, runs(name, "libcosim").result.data
+    a, b = native_runs(name).result.data, native_runs(name, "libcosim").result.data
     ta = {round(t / 5e-5): k for k, t in enumerate(a["time"])}
     pairs = [(ta[round(t / 5e-5)], k) for k, t in enumerate(b["time"]) if round(t / 5e-5) in ta]
     assert len(pairs) >= len(b) - 1 >= len(a) - 2
@@ -222,9 +224,10 @@ def test_the_native_system_runs_in_libcosim_and_ecos(native_runs, name, engine):
 
 @pytest.mark.slow
 @pytest.mark.engines
-def test_the_exported_package_runs_in_libcosim_without_this_project(runs, system_ssp, tmp_path):
+def test_the_exported_package_runs_in_libcosim_without_this_project(native_runs, native_ssp,
+                                                                    tmp_path):
     pytest.importorskip("libcosimpy")
-    assert cli.main(["export", "force-step", str(tmp_path), "--ssp", str(system_ssp)]) == 0
+    assert cli.main(["export", "force-step", str(tmp_path), "--ssp", str(native_ssp)]) == 0
     script = tmp_path / "run.py"
     script.write_text(textwrap.dedent(f"""
         import json, sys
@@ -257,7 +260,7 @@ def test_the_exported_package_runs_in_libcosim_without_this_project(runs, system
     assert proc.returncode == 0, proc.stderr[-2000:]
     rows = np.array(json.loads(result.read_text()))
     assert "maglev_cosim" not in script.read_text()
-    ref = runs("force-step").result.data
+    ref = native_runs("force-step").result.data
     idx = {round(t / 5e-5): k for k, t in enumerate(ref["time"])}
     for t, gap, force in rows:
         k = idx[round(t / 5e-5)]

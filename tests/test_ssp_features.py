@@ -6,7 +6,6 @@ rates), checked against its hand recursion (tests/ssp_cases/chain.py).
 """
 
 import re
-import shutil
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -18,7 +17,6 @@ from maglev_cosim.cosim.fmu import Fmu
 from maglev_cosim.cosim.master import Simulation
 from maglev_cosim.cosim.materialize import materialize
 from maglev_cosim.errors import CosimError, SspError
-from tests.cfmu.build_lag import build_lag_fmu
 from tests.ssp_cases.chain import H, N, expected, lag_with_units, unit_xml, write_chain
 
 STOP = N * H
@@ -26,13 +24,6 @@ MODES = {"default": "default", "libcosim": "default", "ecos": "ecos"}  # mode ->
 ENGINE_MODULE = {"libcosim": "libcosimpy", "ecos": "ecospy"}
 MS = unit_xml("ms", factor=0.001, s=1)
 AMPERE = {"A": {"A": "1"}, "mA": {"A": "1", "factor": "0.001"}}
-
-
-@pytest.fixture(scope="module")
-def lag(tmp_path_factory):
-    if shutil.which("gcc") is None:
-        pytest.skip("gcc is needed to build the C test FMU")
-    return build_lag_fmu(tmp_path_factory.mktemp("lag"))
 
 
 @pytest.fixture(scope="module")
