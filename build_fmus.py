@@ -4,7 +4,8 @@ Writes build/Plant.fmu, build/Controller.fmu, build/CurrentLoop.fmu and
 build/EMSVehicle.ssp (ssp/SystemStructure.ssd at the root, the FMUs and the
 ssp/resources/*.ssv parameter sets under resources/); and the native twins
 build/native/<Block>.fmu (compiled from the C models) packed the same way into
-build/EMSVehicle-native.ssp.
+build/EMSVehicle-native.ssp; and compiles the master's stepping loop (cached, see
+maglev_cosim/cosim/compiled.py).
 
   python build_fmus.py                    # build all
   python build_fmus.py --regenerate-ssp   # rewrite ssp/ from the declarations first
@@ -20,7 +21,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent
 sys.path.insert(0, str(ROOT / "src"))  # works from a plain checkout too
 
-from maglev_cosim.cosim import ssp  # noqa: E402
+from maglev_cosim.cosim import compiled, ssp  # noqa: E402
 from maglev_cosim.ems import reference, ssp_writer  # noqa: E402
 from maglev_cosim.ems.build import build_all, build_native_all  # noqa: E402
 from maglev_cosim.ems.system import SYSTEM_NAME  # noqa: E402
@@ -51,6 +52,9 @@ def main(argv: list[str] | None = None) -> int:
     archive = ssp_writer.pack(ROOT / "ssp", native, args.out / f"{SYSTEM_NAME}-native.ssp")
     ssp.read(archive)
     print(f"packed {archive}")
+    why = compiled.available()  # the master's C loop, compiled now rather than at first use
+    print("compiled the stepping loop" if why is None else
+          f"note: no compiled stepping loop ({why}): the master will run its Python loop")
     return 0
 
 
